@@ -1,0 +1,75 @@
+# Five-bar rehabilitation robot + human arm (Peng et al., seed 000) with the computed-torque
+# controller; the policy chooses the assistance gain g in [0, 1] every 0.1 s.
+# Every key is documented in rehab_envs/config.py; unknown keys and out-of-range values
+# are errors. `python train.py --config configs/five_bar_ct.yaml` trains on these defaults
+# in a few minutes on a 2-core laptop CPU.
+env:
+  id: FiveBarCT-v0
+  patient: moderate        # patient population sampled per episode
+  task: null               # the env's default task (Peng's circle)
+  backend: analytic        # numba RK4 model; "mujoco" for the MuJoCo backend
+  action_period_s: 0.1
+  dt_s: 0.001
+  reward_weights: {}       # {} = the env's default weights
+  kwargs: {}
+
+train:
+  algo: ppo
+  timesteps: 60000
+  seed: 0
+  n_envs: 4
+  torch_threads: 1
+  normalize_obs: true
+  normalize_reward: true
+  checkpoint_freq: 10000
+  eval_freq: 10000
+  eval_episodes: 6
+  train_patients: 1000
+  progress_bar: true
+
+ppo:
+  learning_rate: 0.0003
+  n_steps: 512             # x 4 envs = 2048 steps per rollout (~13 episodes of ~160 steps)
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.98              # ~50-step (5 s) horizon
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  log_std_init: -0.5
+  net_arch: [64, 64]
+  activation: tanh
+
+sac:
+  learning_rate: 0.0003
+  buffer_size: 200000
+  learning_starts: 1000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.98
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: 0.1
+  ent_coef_auto: true
+  net_arch: [64, 64]
+
+td3:
+  learning_rate: 0.001
+  buffer_size: 200000
+  learning_starts: 1000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.98
+  train_freq: 1
+  gradient_steps: 1
+  policy_delay: 2
+  action_noise_std: 0.1
+  net_arch: [64, 64]
+
+evaluate:
+  episodes: 20
+  sweep_points: 5
+  search_points: 11
+  search_patients: 8
