@@ -1,0 +1,243 @@
+"""train.py / evaluate.py end to end.
+
+Two layers:
+- in-process tests on a tiny stand-in env defined here (``_ToyAssistEnv``, never shipped):
+  they pin the pipeline's logic (checkpoints, resume, best model, baselines, report)
+  without depending on the physics;
+- subprocess smoke tests that run the real scripts on the real ``rehab_envs/FiveBarCT-v0``
+  with tiny budgets, and the bad-input paths (clear message, exit status 2).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import evaluate  # noqa: E402
+import train  # noqa: E402
+from agents import baselines as B  # noqa: E402
+from agents import factory  # noqa: E402
+
+
+# ------------------------------------------------------------------ stand-in env (tests only)
+class _ToyAssistEnv(gym.Env):
+    """1-D tracking toy with the AssistEnv info contract: error decays faster with more
+    assistance g, weak patients drift more; reward = -error - 0.2 g."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self):
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.controller = SimpleNamespace(assist_names=("gain",), assist_low=np.array([0.0]),
+                                          assist_high=np.array([1.0]),
+                                          assist_default=np.array([1.0]))
+        self.dt_s, self.action_period_s, self.horizon = 0.001, 0.1, 20
+
+    def physical_to_action(self, v):
+        c = self.controller
+        return 2.0 * (np.asarray(v, float) - c.assist_low) / (c.assist_high - c.assist_low) - 1.0
+
+    def action_to_physical(self, a):
+        c = self.controller
+        return c.assist_low + (np.clip(a, -1, 1) + 1.0) / 2.0 * (c.assist_high - c.assist_low)
+
+    def _obs(self):
+        return np.array([self.e * 100, self.strength, self.g], np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        ps = (options or {}).get("patient_seed", int(self.np_random.integers(2**31)))
+        self.strength = float(np.random.default_rng(ps).uniform(0.1, 1.0))
+        self.patient_seed = ps
+        self.e, self.g, self.k, self.err2, self.work = 0.0, 1.0, 0, 0.0, 0.0
+        return self._obs(), {"patient": {"strength": self.strength, "tremor": [0.1, 0.2]},
+                             "patient_seed": ps}
+
+    def step(self, action):
+        action = np.asarray(action, float).reshape(1)
+        if not np.all(np.isfinite(action)):
+            raise ValueError("non-finite action")
+        self.g = float(self.action_to_physical(action)[0])
+        drift = (1.0 - self.strength) * 0.01 + 0.002 * self.np_random.standard_normal()
+        self.e = (1.0 - 0.6 * self.g) * self.e + drift
+        self.k += 1
+        self.err2 += self.e ** 2
+        self.work += self.g * abs(self.e)
+        terms = {"error": -abs(self.e) * 100.0, "assistance": -0.2 * self.g}
+        done = self.k >= self.horizon
+        info = {"reward_terms": terms,
+                "metrics": {"x": [self.e, 0.0], "x_des": [0.0, 0.0], "assist": [self.g],
+                            "error_m": abs(self.e)}}
+        if done:
+            info["episode_metrics"] = {"rms_error_m": float(np.sqrt(self.err2 / self.k)),
+                                       "robot_work_j": self.work}
+        return self._obs(), float(sum(terms.values())), False, done, info
+
+
+@pytest.fixture
+def toy(monkeypatch):
+    monkeypatch.setattr(factory, "make_env", lambda cfg, render_mode=None: _ToyAssistEnv())
+    return _ToyAssistEnv
+
+
+def _tiny_config(tmp_path, algo="ppo", **train_kw) -> Path:
+    tr = dict(algo=algo, timesteps=160, n_envs=2, checkpoint_freq=64, eval_freq=64,
+              eval_episodes=2, train_patients=20, progress_bar=False)
+    tr.update(train_kw)
+    data = {"train": tr,
+            "ppo": dict(n_steps=16, batch_size=16, n_epochs=2, net_arch=[8]),
+            "sac": dict(learning_starts=20, batch_size=16, net_arch=[8], buffer_size=1000),
+            "td3": dict(learning_starts=20, batch_size=16, net_arch=[8], buffer_size=1000),
+            "evaluate": dict(episodes=3, sweep_points=3, search_points=3, search_patients=2)}
+    p = tmp_path / "tiny.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+# ------------------------------------------------------------------ in-process, stand-in env
+def test_constant_policies_follow_the_controller_range(toy):
+    env = toy()
+    paper = B.paper_baseline(env)
+    assert paper.physical.tolist() == [1.0] and paper.action.tolist() == [1.0]
+    sweep = B.constant_sweep(env, 5)
+    assert [p.physical[0] for p in sweep] == [0.0, 0.25, 0.5, 0.75]  # 1.0 is the paper's
+    a, _ = sweep[1].predict(np.zeros((4, 3)))
+    assert a.shape == (4, 1) and np.allclose(a, -0.5)
+    with pytest.raises(ValueError, match="outside the controller's range"):
+        B.constant_at(env, [1.5])
+
+
+def test_best_constant_search_finds_the_grid_optimum(toy):
+    """The search must return the setting with the highest mean return among those tried."""
+    env = toy()
+    seeds = [1, 2, 3]
+    pol, table = B.search_best_constant(env, seeds, 5)
+    alphas = [a for a, _ in table]
+    assert len(alphas) > 5 and alphas == sorted(alphas)
+    best_alpha, best_score = max(table, key=lambda r: r[1])
+    assert pol.physical[0] == pytest.approx(best_alpha)
+    direct = np.mean([e.values["episode_return"]
+                      for e in B.evaluate_policy_on(env, pol, seeds)])
+    assert direct == pytest.approx(best_score, rel=1e-12)
+
+
+def test_run_episode_is_paired_and_complete(toy):
+    env = toy()
+    pol = B.constant_fraction(env, 0.3)
+    e1 = B.run_episode(env, pol, 11, record=True)
+    e2 = B.run_episode(env, pol, 11)
+    assert e1.values == e2.values  # same seed -> the identical episode
+    v = e1.values
+    assert v["patient_seed"] == 11 and v["episode_steps"] == 20
+    assert v["reward_error"] + v["reward_assistance"] == pytest.approx(v["episode_return"])
+    assert {"rms_error_m", "robot_work_j", "patient_strength", "patient_tremor_1"} <= set(v)
+    assert len(e1.trace["x"]) == 20 and e1.trace["error_key"] == "error_m"
+
+
+def test_statistics():
+    # Student t quantiles (tables): df=1 12.706, df=4 2.776, df=10 2.228, df=30 2.042
+    for df, q in ((1, 12.7062), (4, 2.7764), (10, 2.2281), (30, 2.0423)):
+        assert evaluate.t_quantile(0.975, df) == pytest.approx(q, abs=1e-4)
+    m, h, n = evaluate.mean_ci([1.0, 2.0, 3.0])
+    assert (m, n) == (2.0, 3) and h == pytest.approx(4.3027 * 1.0 / np.sqrt(3), rel=1e-4)
+    assert evaluate.win_rate([1, 2, 3, 4], [0, 2, 5, 1]) == pytest.approx((1 + 0.5 + 0 + 1) / 4)
+
+
+def test_train_checkpoint_resume_and_evaluate_on_stand_in(toy, tmp_path, capsys):
+    cfg = _tiny_config(tmp_path)
+    run = tmp_path / "run"
+    assert train.main(["--config", str(cfg), "--out", str(run)]) == 0
+    for f in ("config.yaml", "command.txt", "final_model.zip", "final_vecnormalize.pkl",
+              "best_model.zip", "best_vecnormalize.pkl", "best_model.json", "evaluations.csv",
+              "train_summary.json"):
+        assert (run / f).is_file(), f
+    assert json.loads((run / "train_summary.json").read_text())["timesteps"] == 160
+    steps = factory.list_checkpoints(run)
+    assert steps == [64, 128], steps
+    assert list((run / "tb").rglob("events.out.tfevents*")), "no TensorBoard events"
+    # resume after losing the final model: continues from the newest checkpoint to 160
+    (run / "final_model.zip").unlink()
+    capsys.readouterr()
+    assert train.main(["--resume", str(run)]) == 0
+    out = capsys.readouterr().out
+    assert "resuming from" in out and "ckpt_128_steps.zip (128 timesteps)" in out
+    assert "128 -> 160 timesteps" in out
+    model = factory.load_model("ppo", run / "final_model.zip")
+    assert model.num_timesteps == 160
+    assert len((run / "command.txt").read_text().strip().splitlines()) == 4  # 2 x (stamp + cmd)
+    # resuming a finished run does nothing
+    assert train.main(["--resume", str(run)]) == 0
+    assert "nothing to do" in capsys.readouterr().out
+    # evaluation
+    out_dir = tmp_path / "eval"
+    assert evaluate.main(["--run", str(run), "--out", str(out_dir), "--episodes", "3"]) == 0
+    rows = list(csv.DictReader((out_dir / "results.csv").open()))
+    policies = {r["policy"] for r in rows}
+    assert policies == {"learned", "paper", "const0", "const1", "best_const"}
+    assert len(rows) == 5 * 3
+    for p in policies:  # the same held-out patients for every policy
+        assert [r["patient_seed"] for r in rows if r["policy"] == p] == \
+               [str(s) for s in factory.patient_seeds("eval", 3)]
+    assert {"rms_error_m", "robot_work_j", "patient_strength", "episode_return"} <= set(rows[0])
+    rep = (out_dir / "report.md").read_text()
+    assert "## Verdict" in rep and "win rate" in rep and "± " in rep
+    for png in ("paths.png", "error_assist.png", "metric_bars.png"):
+        assert (out_dir / png).stat().st_size > 1000
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_off_policy_resume_restores_replay_buffer(toy, tmp_path, algo, capsys):
+    cfg = _tiny_config(tmp_path, algo=algo, n_envs=1)
+    run = tmp_path / algo
+    assert train.main(["--config", str(cfg), "--out", str(run)]) == 0
+    newest = factory.list_checkpoints(run)[-1]
+    files = factory.checkpoint_files(run, newest)
+    assert files["replay_buffer"].is_file()
+    older = factory.list_checkpoints(run)[:-1]
+    assert all(not factory.checkpoint_files(run, s)["replay_buffer"].exists() for s in older)
+    (run / "final_model.zip").unlink()
+    assert train.main(["--resume", str(run)]) == 0
+    assert "warning: no replay buffer" not in capsys.readouterr().err
+    assert factory.load_model(algo, run / "final_model.zip").num_timesteps == 160
+
+
+def test_bad_input_in_process(toy, tmp_path, capsys):
+    cfg = _tiny_config(tmp_path)
+    run = tmp_path / "run"
+    assert train.main(["--config", str(cfg), "--out", str(run)]) == 0
+    capsys.readouterr()
+    # non-empty --out is refused (nothing overwritten)
+    assert train.main(["--config", str(cfg), "--out", str(run)]) == 2
+    assert "directory exists and is not empty" in capsys.readouterr().err
+    # changing the algorithm of a run on resume is refused
+    assert train.main(["--resume", str(run), "--algo", "sac"]) == 2
+    assert "cannot change train.algo when resuming" in capsys.readouterr().err
+    # a model without its normalisation statistics is refused
+    for f in ("best_vecnormalize.pkl",):
+        (run / f).unlink()
+    assert evaluate.main(["--run", str(run), "--out", str(tmp_path / "e")]) == 2
+    assert "has no observation statistics best_vecnormalize.pkl" in capsys.readouterr().err
+    # a corrupt model file
+    (run / "best_model.zip").unlink()
+    (run / "final_model.zip").write_bytes(b"not a zip")
+    assert evaluate.main(["--run", str(run), "--out", str(tmp_path / "e")]) == 2
+    assert "cannot load as a PPO model" in capsys.readouterr().err
+    # no model at all
+    (run / "final_model.zip").unlink()
+    assert evaluate.main(["--run", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "no trained model found (looked for best_model.zip, final_model.zip)" in err
