@@ -1,0 +1,24 @@
+"""rehab-envs: Gymnasium environments for learning adaptive assistance in upper-limb
+rehabilitation robots (see README.md and DESIGN.md).
+
+    import gymnasium as gym, rehab_envs
+    env = gym.make("rehab_envs/FiveBarCT-v0", patient="moderate")
+"""
+from __future__ import annotations
+
+import os
+
+from gymnasium.envs.registration import register, registry as _gym_registry
+
+from rehab_envs import registry
+
+__version__ = "0.1.0"
+
+# Offscreen rendering on a headless CPU machine; EGL is tried first, OSMesa is the fallback
+# (set MUJOCO_GL yourself to choose). Must be set before mujoco creates a GL context.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+for _id, _kwargs in registry.ENVS.items():
+    _full = f"rehab_envs/{_id}"
+    if _full not in _gym_registry:
+        register(id=_full, entry_point="rehab_envs.envs.assist_env:AssistEnv", kwargs=dict(_kwargs))

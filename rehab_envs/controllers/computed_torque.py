@@ -1,0 +1,84 @@
+"""PD computed-torque control in interaction coordinates (Peng et al., seed 000 eqs 18-22).
+
+    F = D̂ (ẍ_d + g·(K_p e + K_d ė)) + Ĉ ẋ + Ĝ,      e = x_d − x
+
+(the printed ``e = Ẍ_d − X`` is a typo: with it eq 19 would not follow). On the exact model
+and without human force, substituting into ``D̂ ẍ + Ĉ ẋ + Ĝ = F`` gives the linear error
+dynamics of eq 19, ``ë = −g K_p e − g K_d ė``. The paper's gains are K_p = 500·I,
+K_d = 150·I (§III-3); g = 1 is the paper's controller.
+
+The assistance gain g ∈ [0, 1] scales the *feedback*: g = 1 is passive training (the robot
+imposes the path, stiffness K_p per unit inertia), g = 0 leaves only the model-based
+feed-forward ``D̂ ẍ_d + Ĉ ẋ + Ĝ`` — the robot moves its own and the arm's inertia along
+the desired acceleration but corrects no error, so errors are the patient's to correct.
+With ``scale_feedforward=True`` g scales the feed-forward too and g = 0 leaves only the
+Coriolis/gravity compensation (closer to a transparent robot).
+
+The controller sees the plant only through ``model(s, model_p)`` (DESIGN.md §1), so it runs
+unchanged on every plant; ``model_p`` may leave out the human arm (Peng's "human force as
+disturbance" view).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rehab_envs.core.linalg import mv
+
+
+@njit
+def ct_control(t, s, des, f_meas, assist, ctrl_p, mem, dt, model, regressor, model_p):
+    """``ctrl_p = [scale_ff, kp_1..kp_m, kd_1..kd_m]``; ``assist = [g]``; diag = [|e|, g]."""
+    x, xd, D, C, G = model(s, model_p)
+    m = x.shape[0]
+    g = assist[0]
+    ff_scale = g if ctrl_p[0] > 0.5 else 1.0
+    acc = np.empty(m)
+    en = 0.0
+    for i in range(m):
+        e = des[i] - x[i]
+        ed = des[m + i] - xd[i]
+        en += e * e
+        acc[i] = ff_scale * des[2 * m + i] + g * (ctrl_p[1 + i] * e + ctrl_p[1 + m + i] * ed)
+    F = mv(D, acc) + mv(C, xd) + G
+    diag = np.empty(2)
+    diag[0] = np.sqrt(en)
+    diag[1] = g
+    return F, diag
+
+
+class ComputedTorque:
+    """Peng's PD computed-torque controller behind the Controller API.
+
+    ``kp``/``kd`` default to the paper's 500 and 150 (per coordinate, 1/s² and 1/s).
+    The single assistance parameter is the feedback gain g ∈ [0, 1] (paper: 1).
+    """
+
+    name = "ct"
+    control = staticmethod(ct_control)
+    assist_names = ("gain",)
+    assist_units = ("1",)
+    diag_names = ("error_norm", "gain")
+
+    def __init__(self, kp: float | list = 500.0, kd: float | list = 150.0,
+                 scale_feedforward: bool = False, gain_range: tuple[float, float] = (0.0, 1.0)):
+        lo, hi = gain_range
+        if not (0.0 <= lo < hi) or not np.isfinite(hi):
+            raise ValueError(f"ComputedTorque: gain_range must satisfy 0 <= low < high, got {gain_range}")
+        self.kp, self.kd = kp, kd
+        for name, v in (("kp", kp), ("kd", kd)):
+            if np.any(np.asarray(v, float) < 0) or not np.all(np.isfinite(v)):
+                raise ValueError(f"ComputedTorque: {name} must be finite and >= 0, got {v}")
+        self.scale_feedforward = bool(scale_feedforward)
+        self.assist_low = np.array([lo])
+        self.assist_high = np.array([hi])
+        self.assist_default = np.array([1.0])
+
+    def param_array(self, plant) -> np.ndarray:
+        m = plant.dim
+        kp = np.broadcast_to(np.asarray(self.kp, float), (m,))
+        kd = np.broadcast_to(np.asarray(self.kd, float), (m,))
+        return np.concatenate([[1.0 if self.scale_feedforward else 0.0], kp, kd])
+
+    def initial_memory(self, plant, s0) -> np.ndarray:
+        return np.zeros(0)

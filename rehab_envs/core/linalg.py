@@ -1,0 +1,118 @@
+"""Small dense linear algebra for the 1 kHz kernels.
+
+Numba lowers ``A @ B`` to a BLAS call (and needs scipy for it); for the 2x2-4x4 matrices
+of these plants a call costs more than the arithmetic, so hot paths use these loops.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def mm(A, B):
+    """A @ B."""
+    n, k = A.shape
+    m = B.shape[1]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for r in range(k):
+                acc += A[i, r] * B[r, j]
+            out[i, j] = acc
+    return out
+
+
+@njit(cache=True)
+def mtm(A, B):
+    """Aᵀ @ B."""
+    k, n = A.shape
+    m = B.shape[1]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for r in range(k):
+                acc += A[r, i] * B[r, j]
+            out[i, j] = acc
+    return out
+
+
+@njit(cache=True)
+def mv(A, x):
+    """A @ x."""
+    n, k = A.shape
+    out = np.zeros(n)
+    for i in range(n):
+        acc = 0.0
+        for r in range(k):
+            acc += A[i, r] * x[r]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
+def mtv(A, x):
+    """Aᵀ @ x."""
+    k, n = A.shape
+    out = np.zeros(n)
+    for i in range(n):
+        acc = 0.0
+        for r in range(k):
+            acc += A[r, i] * x[r]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
+def inv2(M):
+    """Inverse of a 2x2 matrix (inf/NaN if singular: callers check finiteness)."""
+    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    out = np.empty((2, 2))
+    out[0, 0] = M[1, 1] / det
+    out[0, 1] = -M[0, 1] / det
+    out[1, 0] = -M[1, 0] / det
+    out[1, 1] = M[0, 0] / det
+    return out
+
+
+@njit(cache=True)
+def solve(A, b):
+    """Solve A x = b by Gaussian elimination with partial pivoting (small n)."""
+    n = A.shape[0]
+    M = A.copy()
+    x = b.copy()
+    for c in range(n):
+        piv = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[piv, c]):
+                piv = r
+        if piv != c:
+            for j in range(n):
+                M[c, j], M[piv, j] = M[piv, j], M[c, j]
+            x[c], x[piv] = x[piv], x[c]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            for j in range(c, n):
+                M[r, j] -= f * M[c, j]
+            x[r] -= f * x[c]
+    for c in range(n - 1, -1, -1):
+        acc = x[c]
+        for j in range(c + 1, n):
+            acc -= M[c, j] * x[j]
+        x[c] = acc / M[c, c]
+    return x
+
+
+@njit(cache=True)
+def inv(A):
+    """Inverse of a small square matrix (columns of solve(A, e_j))."""
+    n = A.shape[0]
+    out = np.empty((n, n))
+    e = np.zeros(n)
+    for j in range(n):
+        e[:] = 0.0
+        e[j] = 1.0
+        out[:, j] = solve(A, e)
+    return out

@@ -1,0 +1,386 @@
+"""The one environment class: a plant, a controller, a patient and a task, composed.
+
+Every registered id (``rehab_envs/{Plant}{Controller}-v0``) is this class with different
+defaults (see :mod:`rehab_envs.registry`). The policy chooses the controller's assistance
+parameter(s) once per action period (default 0.1 s); the controller, the patient and the
+physics run at the control step (default 1 ms) inside a numba-compiled loop
+(:func:`rehab_envs.core.kernel.run_substeps`), or with MuJoCo as the physics
+(``backend="mujoco"``) and the identical controller/patient kernels.
+
+Action
+    Box(−1, 1, (k,)): the controller's assistance parameters, mapped linearly to their
+    physical ranges ``controller.assist_low … assist_high`` (see the README's table); held
+    for one action period. Non-finite actions raise; finite ones outside [−1, 1] are clipped.
+
+Observation (float32; ``env.unwrapped.observation_fields()`` gives name, size, unit)
+    tracking error x_d − x, its rate, desired velocity, measured interaction force, the
+    current assistance parameters (normalised to [−1, 1]), task phase (sin, cos of 2π t/T
+    and progress t/T_total), and the last period's RMS error, mean patient power and mean
+    robot power. Hidden patient parameters are never observed.
+
+Reward (named terms, weights in ``reward_weights``; their weighted sum is the reward)
+    ``tracking``   −mean(max(‖e‖ − tol, 0)) / tol over the period (assist-as-needed band);
+    ``assistance`` −mean robot force ‖F_eff‖ / ‖patient capacity‖ (less help is better);
+    ``patient``    +mean positive patient power / (capacity · v_ref) (reward own effort);
+    ``safety``     −number of safety events in the period.
+
+Episode
+    One task (``task.duration_s``); ``truncated`` at its end, ``terminated`` on numerical
+    blow-up or leaving the plant's workspace. ``info["episode_metrics"]`` at the end holds
+    the episode summary (:mod:`rehab_envs.metrics`); ``info["patient"]`` at reset holds the
+    sampled patient's parameters.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import asdict, dataclass, fields
+
+import gymnasium as gym
+import numpy as np
+
+from rehab_envs import registry
+from rehab_envs.core.kernel import LogLayout, control_step, make_runner
+from rehab_envs.metrics import EpisodeAccumulator
+from rehab_envs.patients import make_patient
+
+BACKENDS = ("analytic", "mujoco")
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the named reward terms (*ours*; DESIGN.md §6)."""
+
+    tracking: float = 1.0
+    assistance: float = 0.5
+    patient: float = 0.5
+    safety: float = 5.0
+
+    @classmethod
+    def from_any(cls, spec) -> "RewardWeights":
+        if spec is None:
+            return cls()
+        if isinstance(spec, cls):
+            return spec
+        if not isinstance(spec, dict):
+            raise ValueError(f"reward_weights must be a dict, got {type(spec).__name__}")
+        allowed = [f.name for f in fields(cls)]
+        for k, v in spec.items():
+            if k not in allowed:
+                raise ValueError(f"reward_weights: unknown term {k!r}; allowed: {allowed}")
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"reward_weights.{k} must be a finite number >= 0, got {v!r}")
+        return cls(**{k: float(v) for k, v in spec.items()})
+
+
+def _build(table: dict, spec, what: str, kwargs: dict | None):
+    """A component from a registry name (with kwargs) or an already-built object."""
+    if isinstance(spec, str):
+        cls = registry.load(table, spec, what)
+        try:
+            return cls(**(kwargs or {}))
+        except TypeError as exc:
+            raise ValueError(f"{what} {spec!r}: {exc}") from None
+    if kwargs:
+        raise ValueError(f"{what}_kwargs given but {what} is an object, not a name")
+    return spec
+
+
+class AssistEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, plant="five_bar", controller="ct", task="peng_circle", patient="moderate",
+                 backend: str = "analytic", action_period_s: float = 0.1, dt_s: float = 0.001,
+                 reward_weights: dict | None = None, error_tolerance: float | None = None,
+                 plant_kwargs: dict | None = None, controller_kwargs: dict | None = None,
+                 task_kwargs: dict | None = None, model_variant: dict | None = None,
+                 render_mode: str | None = None, render_size: tuple[int, int] = (480, 480)):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+        for name, v in (("dt_s", dt_s), ("action_period_s", action_period_s)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        n_sub = action_period_s / dt_s
+        if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
+            raise ValueError(f"action_period_s ({action_period_s}) must be a whole multiple "
+                             f"of dt_s ({dt_s})")
+        self.plant = _build(registry.PLANTS, plant, "plant", plant_kwargs)
+        self.controller = _build(registry.CONTROLLERS, controller, "controller", controller_kwargs)
+        self.task = _build(registry.TASKS, task, "task", task_kwargs)
+        self.patient = make_patient(patient)
+        if self.task.dim != self.plant.dim:
+            raise ValueError(f"task {self.task.name!r} has dimension {self.task.dim}, plant "
+                             f"{self.plant.name!r} has {self.plant.dim}")
+        if hasattr(self.task, "check_workspace"):
+            self.task.check_workspace(self.plant)
+        self.backend = backend
+        self.dt_s = float(dt_s)
+        self.action_period_s = float(action_period_s)
+        self.n_substeps = int(round(n_sub))
+        self.weights = RewardWeights.from_any(reward_weights)
+        self.render_mode = render_mode
+        self.render_size = tuple(render_size)
+        m = self.plant.dim
+        self.error_tolerance = float(error_tolerance if error_tolerance is not None
+                                     else (0.01 if self.plant.coord_unit == "m" else 0.05))
+        if not self.error_tolerance > 0:
+            raise ValueError(f"error_tolerance must be > 0, got {error_tolerance}")
+
+        # parameter arrays (fixed per env) and the log layout
+        self._plant_p = self.plant.param_array()
+        try:
+            self._model_p = self.plant.model_param_array(**(model_variant or {}))
+        except TypeError as exc:
+            raise ValueError(f"model_variant: {exc}") from None
+        self._ctrl_p = self.controller.param_array(self.plant)
+        self._task_p = self.task.param_array()
+        self._n_pnoise = int(self.patient.n_noise)
+        self._n_noise = self._n_pnoise + int(self.plant.n_sensor_noise)
+        self.layout = LogLayout(m=m, n_u=self.plant.n_u, n_cdiag=len(self.controller.diag_names),
+                                n_pdiag=len(self.patient.diag_names))
+        self._log = np.zeros((self.n_substeps, self.layout.width))
+        self._lo = np.asarray(self.controller.assist_low, float)
+        self._hi = np.asarray(self.controller.assist_high, float)
+        k = self._lo.shape[0]
+        self._cap = float(np.linalg.norm(self.plant.human_capacity))
+        self._v_ref = getattr(self.task, "speed_ref", None) or self._path_speed()
+
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), dtype=np.float32)
+        n_obs = sum(size for _, size, _ in self.observation_fields())
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
+        self._mj = None
+        self._renderer = None
+        self._s = None
+        k = self.plant.kernels
+        self._run = make_runner(self.task.desired, k.observe, k.model, k.regressor, k.actuate,
+                                k.deriv, k.measure, self.controller.control, self.patient.force)
+
+    # -- descriptions -----------------------------------------------------------------
+    def observation_fields(self) -> list[tuple[str, int, str]]:
+        """(name, size, unit) of each observation block, in order."""
+        m, k = self.plant.dim, len(self.controller.assist_names)
+        u, f = self.plant.coord_unit, self.plant.force_unit
+        return [("error", m, u), ("error_rate", m, f"{u}/s"), ("desired_velocity", m, f"{u}/s"),
+                ("measured_force", m, f), ("assist_normalised", k, "1"),
+                ("phase_sin_cos", 2, "1"), ("progress", 1, "1"),
+                ("last_rms_error", 1, u), ("last_patient_power", 1, "W"),
+                ("last_robot_power", 1, "W")]
+
+    def _path_speed(self) -> float:
+        ts = np.linspace(0.0, self.task.duration_s, 200)
+        m = self.plant.dim
+        v = [np.linalg.norm(self.task.desired(t, self._task_p)[m:2 * m]) for t in ts]
+        return max(float(np.mean(v)), 1e-3)
+
+    def action_to_physical(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != self._lo.shape:
+            raise ValueError(f"action must have shape {self._lo.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0)
+        return self._lo + 0.5 * (a + 1.0) * (self._hi - self._lo)
+
+    def physical_to_action(self, values) -> np.ndarray:
+        v = np.asarray(values, dtype=float).reshape(-1)
+        if v.shape != self._lo.shape or np.any(v < self._lo - 1e-12) or np.any(v > self._hi + 1e-12):
+            raise ValueError(f"assistance {v.tolist()} outside the allowed range "
+                             f"{self._lo.tolist()} .. {self._hi.tolist()} "
+                             f"({', '.join(self.controller.assist_names)})")
+        return (2.0 * (v - self._lo) / (self._hi - self._lo) - 1.0).astype(np.float32)
+
+    # -- gym API --------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"patient_seed", "assist"}
+        if unknown:
+            raise ValueError(f"reset options: unknown {sorted(unknown)}; allowed: "
+                             "['assist', 'patient_seed']")
+        pseed = options.get("patient_seed")
+        if pseed is None:
+            pseed = int(self.np_random.integers(0, 2 ** 31))
+        elif not (isinstance(pseed, (int, np.integer)) and 0 <= pseed < 2 ** 63):
+            raise ValueError(f"reset option patient_seed must be a non-negative int, got {pseed!r}")
+        self.patient_seed = int(pseed)
+        self._pat_p, self._pat_mem, pinfo = self.patient.reset(
+            np.random.default_rng(self.patient_seed), self.plant, self.task)
+        x0, xd0 = self.task.start()
+        self._s = self.plant.initial_state(x0, xd0)
+        self._ctrl_mem = self.controller.initial_memory(self.plant, self._s)
+        self._t = 0.0
+        self._F_prev = np.zeros(self.plant.dim)
+        assist0 = options.get("assist", self.controller.assist_default)
+        self._assist = np.clip(np.asarray(assist0, float), self._lo, self._hi)
+        self._acc = EpisodeAccumulator(self.plant.coord_unit, self.plant.force_unit, self.dt_s)
+        self._last = {"rms_error": 0.0, "patient_power": 0.0, "robot_power": 0.0}
+        self._f_meas = np.zeros(self.plant.dim)
+        self._done = False
+        # controller-specific episode metrics (e.g. time per region): an optional pair of
+        # hooks, summarise_diag(block, assist) -> additive sums, finalise_diag(sums, n, dt)
+        self._diag_sums = {} if hasattr(self.controller, "summarise_diag") else None
+        if self.backend == "mujoco":
+            self._mujoco_reset()
+        info = {"patient": pinfo, "patient_seed": self.patient_seed}
+        return self._obs(), info
+
+    def step(self, action):
+        if self._s is None:
+            raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("episode is over: call reset() before step()")
+        self._assist = self.action_to_physical(action)
+        n = min(self.n_substeps, max(1, int(round((self.task.duration_s - self._t) / self.dt_s))))
+        noise = (self.np_random.standard_normal((n, self._n_noise)) if self._n_noise
+                 else np.zeros((n, 0)))
+        log = self._log[:n]
+        if self.backend == "analytic":
+            s, F_prev, done = self._run_analytic(n, noise, log)
+        else:
+            s, F_prev, done = self._run_mujoco(n, noise, log)
+        blown = done < n or not np.all(np.isfinite(s))
+        log = log[:done]
+        blk = self.layout.split(log)
+        self._s, self._F_prev = s, F_prev
+        self._t += done * self.dt_s
+        if done:
+            self._f_meas = blk["f_meas"][-1].copy()
+        x, _ = self.plant.kernels.observe(self._s, self._plant_p)
+        outside = not self.plant.contains(x)
+        safety = self._safety_events(blk) + int(blown) + int(outside)
+        level = float(np.mean((self._assist - self._lo) / (self._hi - self._lo)))
+        stats = self._acc.add(log, self.plant.dim, self.error_tolerance, self._assist, level,
+                              safety)
+        if self._diag_sums is not None and done:
+            for key, v in self.controller.summarise_diag(blk, self._assist).items():
+                self._diag_sums[key] = self._diag_sums.get(key, 0.0) + v
+        self._last = stats
+        terms = self._reward_terms(stats, safety)
+        reward = float(sum(getattr(self.weights, k) * v for k, v in terms.items()))
+        terminated = bool(blown or outside)
+        truncated = bool(not terminated and self._t >= self.task.duration_s - 1e-9)
+        des = self.task.desired(self._t, self._task_p)
+        info = {"reward_terms": {k: getattr(self.weights, k) * v for k, v in terms.items()},
+                "metrics": {"x": x.tolist(), "x_des": des[:self.plant.dim].tolist(),
+                            "assist": self._assist.tolist(), "assist_level": level,
+                            f"error_{self._acc.u}": float(np.linalg.norm(des[:self.plant.dim] - x)),
+                            "t_s": self._t, "safety_events": safety, **stats}}
+        if terminated or truncated:
+            self._done = True
+            em = self._acc.summary(tuple(self.controller.assist_names))
+            em["completed"] = float(truncated)
+            if self._diag_sums is not None:
+                em.update(self.controller.finalise_diag(self._diag_sums, self._acc.n, self.dt_s))
+            info["episode_metrics"] = em
+        return self._obs(), reward, terminated, truncated, info
+
+    # -- pieces ---------------------------------------------------------------------------
+    def _run_analytic(self, n, noise, log):
+        return self._run(self._s, self._t, self.dt_s, n, self._assist, self._task_p,
+                         self._plant_p, self._model_p, self._ctrl_p, self._ctrl_mem, self._pat_p,
+                         self._pat_mem, noise, self._n_pnoise, self._F_prev, log)
+
+    def _mujoco_reset(self):
+        import mujoco
+        if self._mj is None:
+            model = self.plant.mujoco_model()
+            model.opt.timestep = self.dt_s
+            self._mj = (model, mujoco.MjData(model))
+        model, data = self._mj
+        mujoco.mj_resetData(model, data)
+        self.plant.mujoco_reset(model, data, self._s)
+
+    def _run_mujoco(self, n, noise, log):
+        import mujoco
+        model, data = self._mj
+        k = self.plant.kernels
+        s, F_prev = self._s, self._F_prev
+        for i in range(n):
+            u, f_h, F_eff = control_step(
+                self._t + i * self.dt_s, s, self._assist, self.task.desired, self._task_p,
+                k.observe, k.model, k.regressor, k.actuate, k.measure, self._plant_p,
+                self._model_p, self.controller.control, self._ctrl_p, self._ctrl_mem,
+                self.patient.force, self._pat_p, self._pat_mem, noise[i], self._n_pnoise,
+                F_prev, self.dt_s, log[i])
+            self.plant.mujoco_apply(model, data, u, f_h)
+            mujoco.mj_step(model, data)
+            s_new = self.plant.mujoco_state(model, data)
+            if not np.all(np.isfinite(s_new)):
+                return s, F_prev, i
+            s, F_prev = s_new, F_eff
+        return s, F_prev, n
+
+    def _safety_events(self, blk) -> int:
+        """Steps flagged by the controller (a diag named ``safety``) or over the plant's force limit."""
+        n = 0
+        names = self.controller.diag_names
+        if "safety" in names and blk["cdiag"].shape[0]:
+            n += int(np.count_nonzero(blk["cdiag"][:, names.index("safety")] > 0.5))
+        limit = getattr(self.plant, "safety_force_limit", None)
+        if limit is not None and blk["f_h"].shape[0]:
+            n += int(np.count_nonzero(np.linalg.norm(blk["f_h"], axis=1) > limit))
+        return n
+
+    def _reward_terms(self, stats, safety) -> dict[str, float]:
+        tol = self.error_tolerance
+        return {"tracking": -min(stats["over_tolerance"] / tol, 10.0),
+                "assistance": -min(stats["robot_force"] / self._cap, 10.0),
+                "patient": min(stats["patient_pos_power"] / (self._cap * self._v_ref), 10.0),
+                "safety": -float(safety)}
+
+    def _obs(self) -> np.ndarray:
+        m = self.plant.dim
+        des = self.task.desired(self._t, self._task_p)
+        x, xd = self.plant.kernels.observe(self._s, self._plant_p)
+        T = getattr(self.task, "period_s", self.task.duration_s)
+        ph = 2.0 * np.pi * self._t / T
+        a_norm = 2.0 * (self._assist - self._lo) / (self._hi - self._lo) - 1.0
+        obs = np.concatenate([des[:m] - x, des[m:2 * m] - xd, des[m:2 * m], self._f_meas, a_norm,
+                              [np.sin(ph), np.cos(ph), self._t / self.task.duration_s,
+                               self._last["rms_error"], self._last["patient_power"],
+                               self._last["robot_power"]]])
+        obs = np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6)
+        return obs.astype(np.float32)
+
+    # -- rendering ------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        import mujoco
+        if self._mj is None:
+            model = self.plant.mujoco_model()
+            self._mj = (model, mujoco.MjData(model))
+        model, data = self._mj
+        if self.backend == "analytic":
+            self.plant.mujoco_reset(model, data, self._s)
+        if self._renderer is None:
+            h, w = self.render_size
+            self._renderer = mujoco.Renderer(model, height=h, width=w)
+        cam = "top" if any(model.camera(i).name == "top" for i in range(model.ncam)) else -1
+        self._renderer.update_scene(data, camera=cam)
+        self._draw_target()
+        return self._renderer.render()
+
+    def _draw_target(self):
+        import mujoco
+        scn = self._renderer.scene
+        if scn.ngeom >= scn.maxgeom or self.plant.coord_unit != "m":
+            return
+        des = self.task.desired(self._t, self._task_p)[: self.plant.dim]
+        pos = np.zeros(3)
+        pos[: self.plant.dim] = des
+        mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                            np.array([0.015, 0, 0]), pos, np.eye(3).ravel(),
+                            np.array([0.1, 0.8, 0.1, 0.8], dtype=np.float32))
+        scn.ngeom += 1
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self._mj = None

@@ -1,0 +1,31 @@
+"""The one table of components and environment ids (string entry points, imported lazily).
+
+Adding a plant or controller = one line here; ``rehab_envs/__init__.py`` registers every
+row of :data:`ENVS` with Gymnasium as ``rehab_envs/<Id>``, and the tests are parametrised
+over this table, so a new row is tested by the existing tests at once.
+"""
+from __future__ import annotations
+
+import importlib
+
+PLANTS = {
+    "five_bar": "rehab_envs.plants.five_bar:FiveBar",
+}
+CONTROLLERS = {
+    "ct": "rehab_envs.controllers.computed_torque:ComputedTorque",
+}
+TASKS = {
+    "peng_circle": "rehab_envs.tasks.circle:PengCircle",
+}
+# env id (without the namespace) -> default constructor kwargs of AssistEnv
+ENVS = {
+    "FiveBarCT-v0": dict(plant="five_bar", controller="ct", task="peng_circle"),
+}
+
+
+def load(table: dict, name: str, what: str):
+    """Import ``table[name]`` ("module:attr"); clear error for an unknown name."""
+    if name not in table:
+        raise ValueError(f"unknown {what} {name!r}; allowed: {sorted(table)}")
+    mod, attr = table[name].split(":")
+    return getattr(importlib.import_module(mod), attr)
