@@ -1,0 +1,213 @@
+"""Named patient populations: distributions over :class:`PatientParams`, from YAML.
+
+Every ``configs/patients/<name>.yaml`` is a population called ``<name>``; dropping a new
+file there adds one (no code). A file holds::
+
+    description: free text
+    params:                       # any PatientParams field; unnamed fields keep defaults
+      strength: {uniform: [0.3, 0.6]}
+      delay_s: {normal: {mean: 0.18, std: 0.04, low: 0.1, high: 0.3}}   # truncated
+      ff_gain: 0.8                # a fixed value
+    mixture:                      # optional: draw a component population first
+      mild: 0.5                   # (weights are normalised); params then override it
+      severe: 0.5
+
+Validation (``ValueError`` naming the file, the key and what is allowed): unknown top-level
+keys, unknown parameters, unknown distribution kinds, a distribution whose support leaves
+the parameter's range, unknown or circular mixture components. Truncated normals are
+sampled by rejection, so every sample lies inside ``[low, high]`` ⊂ the allowed range.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from rehab_envs.patients.impaired import ImpairedPatient, build
+from rehab_envs.patients import layout as L
+from rehab_envs.patients.params import FIELDS, PatientParams
+
+POPULATION_DIR = Path(__file__).resolve().parents[2] / "configs" / "patients"
+TOP_KEYS = ("description", "params", "mixture")
+DIST_KINDS = ("uniform", "normal")
+
+
+@dataclass(frozen=True)
+class Dist:
+    """One parameter's distribution: ``fixed``, ``uniform`` [a, b] or truncated ``normal``."""
+
+    kind: str
+    a: float          # fixed value | low | mean
+    b: float = 0.0    # high | std
+    low: float = 0.0
+    high: float = 0.0
+
+    def sample(self, rng: np.random.Generator) -> float:
+        if self.kind == "fixed":
+            return self.a
+        if self.kind == "uniform":
+            return float(rng.uniform(self.a, self.b))
+        for _ in range(10_000):
+            v = float(rng.normal(self.a, self.b))
+            if self.low <= v <= self.high:
+                return v
+        raise ValueError(f"truncated normal (mean {self.a}, std {self.b}) has almost no mass "
+                         f"in [{self.low}, {self.high}]")  # pragma: no cover
+
+    def support(self) -> tuple[float, float]:
+        if self.kind == "fixed":
+            return self.a, self.a
+        if self.kind == "uniform":
+            return self.a, self.b
+        return self.low, self.high
+
+
+def _num(v, where):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{where} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def parse_dist(name: str, spec: Any, where: str) -> Dist:
+    """A validated :class:`Dist` for parameter ``name`` from its YAML value."""
+    if name not in FIELDS:
+        raise ValueError(f"{where}: unknown patient parameter {name!r}; allowed: {list(FIELDS)}")
+    lo, hi = FIELDS[name].metadata["range"]
+    w = f"{where}: params.{name}"
+    if isinstance(spec, Mapping):
+        if len(spec) != 1 or next(iter(spec)) not in DIST_KINDS:
+            raise ValueError(f"{w} must be a number or one of {{uniform: [a, b]}}, "
+                             f"{{normal: {{mean, std, low, high}}}}; got {dict(spec)!r}")
+        kind, arg = next(iter(spec.items()))
+        if kind == "uniform":
+            if not isinstance(arg, (list, tuple)) or len(arg) != 2:
+                raise ValueError(f"{w}.uniform must be [low, high], got {arg!r}")
+            a, b = _num(arg[0], f"{w}.uniform[0]"), _num(arg[1], f"{w}.uniform[1]")
+            if a > b:
+                raise ValueError(f"{w}.uniform needs low <= high, got [{a}, {b}]")
+            d = Dist("uniform", a, b)
+        else:
+            if not isinstance(arg, Mapping) or set(arg) - {"mean", "std", "low", "high"} \
+                    or not {"mean", "std"} <= set(arg):
+                raise ValueError(f"{w}.normal must be {{mean, std[, low, high]}}, got {arg!r}")
+            mean, std = _num(arg["mean"], f"{w}.normal.mean"), _num(arg["std"], f"{w}.normal.std")
+            low = _num(arg.get("low", lo), f"{w}.normal.low")
+            high = _num(arg.get("high", hi), f"{w}.normal.high")
+            if std <= 0 or not low <= mean <= high:
+                raise ValueError(f"{w}.normal needs std > 0 and low <= mean <= high, got "
+                                 f"mean {mean}, std {std}, [{low}, {high}]")
+            d = Dist("normal", mean, std, low, high)
+    else:
+        d = Dist("fixed", _num(spec, w))
+    s_lo, s_hi = d.support()
+    if s_lo < lo or s_hi > hi:
+        raise ValueError(f"{w} ranges over [{s_lo}, {s_hi}], outside the allowed "
+                         f"[{lo}, {hi}] ({FIELDS[name].metadata['unit']})")
+    return d
+
+
+def available_populations(directory: Path | None = None) -> list[str]:
+    d = Path(directory) if directory else POPULATION_DIR
+    return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
+
+
+class Population:
+    """A named distribution over patients, behind the Patient protocol.
+
+    ``reset(rng, plant, task)`` samples one concrete patient from ``rng`` (the env passes
+    ``np.random.default_rng(patient_seed)``) and returns ``(pat_p, mem, info)`` with every
+    sampled parameter in ``info``.
+    """
+
+    n_noise = L.N_NOISE
+    diag_names = L.DIAG_NAMES
+    force = ImpairedPatient.force
+
+    def __init__(self, name: str, dists: Mapping[str, Dist], description: str = "",
+                 mixture: Mapping[str, tuple[float, "Population"]] | None = None):
+        self.name = name
+        self.description = description
+        self.dists = dict(dists)
+        self.mixture = dict(mixture or {})
+
+    # -- construction --
+    @classmethod
+    def from_mapping(cls, name: str, data: Any, where: str, _stack=()) -> "Population":
+        if not isinstance(data, Mapping):
+            raise ValueError(f"{where}: a population must be a mapping with keys {list(TOP_KEYS)}")
+        unknown = sorted(set(data) - set(TOP_KEYS))
+        if unknown:
+            raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {list(TOP_KEYS)}")
+        params = data.get("params") or {}
+        if not isinstance(params, Mapping):
+            raise ValueError(f"{where}: params must be a mapping of parameter -> distribution")
+        dists = {k: parse_dist(k, v, where) for k, v in params.items()}
+        mixture = {}
+        mix = data.get("mixture") or {}
+        if not isinstance(mix, Mapping):
+            raise ValueError(f"{where}: mixture must be a mapping of population -> weight")
+        total = 0.0
+        for comp, wgt in mix.items():
+            wgt = _num(wgt, f"{where}: mixture.{comp}")
+            if wgt < 0:
+                raise ValueError(f"{where}: mixture.{comp} weight must be >= 0, got {wgt}")
+            if comp in _stack + (name,):
+                raise ValueError(f"{where}: mixture component {comp!r} is circular")
+            mixture[comp] = (wgt, load_population(comp, _stack=_stack + (name,)))
+            total += wgt
+        if mix and total <= 0:
+            raise ValueError(f"{where}: mixture weights must not all be 0")
+        return cls(name, dists, str(data.get("description", "")), mixture)
+
+    # -- sampling --
+    def sample_params(self, rng: np.random.Generator) -> PatientParams:
+        """One patient's parameters (draws the mixture component first, then the params
+        in :class:`PatientParams` field order)."""
+        values: dict[str, float] = {}
+        if self.mixture:
+            names = list(self.mixture)
+            w = np.array([self.mixture[n][0] for n in names])
+            comp = self.mixture[names[int(rng.choice(len(names), p=w / w.sum()))]][1]
+            values.update(comp.sample_params(rng).as_dict())
+        for name in FIELDS:
+            if name in self.dists:
+                values[name] = self.dists[name].sample(rng)
+        return PatientParams(**values)
+
+    def reset(self, rng, plant, task):
+        params = self.sample_params(rng)
+        p, mem, info = build(params, rng, plant, task)
+        return p, mem, {"patient": self.name, **info}
+
+    def varying(self) -> list[str]:
+        """Parameters that vary across this population's patients (for figures)."""
+        out = set(k for k, d in self.dists.items() if d.kind != "fixed")
+        for _, comp in self.mixture.values():
+            out |= set(comp.varying())
+        return [n for n in FIELDS if n in out]
+
+    def __repr__(self):
+        return f"Population({self.name!r})"
+
+
+def load_population(name_or_path: str | Path, _stack=()) -> Population:
+    """A population by name (``configs/patients/<name>.yaml``) or from a YAML path."""
+    s = str(name_or_path)
+    if s.endswith((".yaml", ".yml")):
+        path = Path(s)
+        if not path.is_file():
+            raise ValueError(f"patient population file {s!r} does not exist")
+    else:
+        path = POPULATION_DIR / f"{s}.yaml"
+        if not path.is_file():
+            raise ValueError(f"unknown patient population {s!r}; allowed: "
+                             f"{available_populations()}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({exc})") from None
+    return Population.from_mapping(path.stem, data, str(path), _stack)

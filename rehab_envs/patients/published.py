@@ -1,0 +1,90 @@
+"""The papers' own human-force profiles, kept verbatim for reproduction.
+
+- :class:`PengDisturbance`: seed 000 eqs 27-28, a hand force perpendicular to the circle's
+  desired velocity, ``F_h = A(t) [cos(2πt/T_d), sin(2πt/T_d)]`` with
+  ``A(t) = 5 sin(4πt/T_d)`` N (so ``F_hᵀ Ẋ_d = 0``; maximum 5 N, period T_d/2 = 4 s).
+- :class:`ConstantForce`: seed 003 §V-A, a constant force ``f_h``;
+  :class:`ZhangConstantForce` is the paper's ``0.08·[10, 10, 10] = [0.8, 0.8, 0.8]`` N.
+- :class:`NoForce`: a passive patient (the arm's inertia is in the plant, its force is 0).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def peng_force(t, x, xd, des, F_robot, pat_p, mem, noise, dt):
+    """Seed 000 eqs 27-28; ``pat_p = [amplitude_n, period_s]``."""
+    w = 2.0 * np.pi / pat_p[1]
+    a = pat_p[0] * np.sin(2.0 * w * t)
+    f = np.empty(2)
+    f[0] = a * np.cos(w * t)
+    f[1] = a * np.sin(w * t)
+    return f, np.empty(0)
+
+
+@njit(cache=True)
+def constant_force(t, x, xd, des, F_robot, pat_p, mem, noise, dt):
+    """``pat_p`` is the force itself (interaction coordinates)."""
+    return pat_p.copy(), np.empty(0)
+
+
+class PengDisturbance:
+    """Peng et al.'s perpendicular sinusoidal disturbance (seed 000 eqs 27-28)."""
+
+    name = "peng"
+    force = staticmethod(peng_force)
+    n_noise = 0
+    diag_names: tuple[str, ...] = ()
+
+    def __init__(self, amplitude_n: float = 5.0, period_s: float = 8.0):
+        self.amplitude_n = float(amplitude_n)
+        self.period_s = float(period_s)
+
+    def reset(self, rng, plant, task):
+        if plant.dim != 2:
+            raise ValueError(f"patient 'peng' is a planar hand force (m = 2); plant "
+                             f"'{plant.name}' has m = {plant.dim}")
+        p = np.array([self.amplitude_n, self.period_s])
+        return p, np.zeros(0), {"profile": "peng", "amplitude_n": self.amplitude_n,
+                                "period_s": self.period_s}
+
+
+class ConstantForce:
+    """A constant interaction force (Zhang & Cheah, seed 003 §V-A)."""
+
+    name = "constant"
+    force = staticmethod(constant_force)
+    n_noise = 0
+    diag_names: tuple[str, ...] = ()
+
+    def __init__(self, force):
+        self.f = np.asarray(force, dtype=float)
+        if self.f.ndim != 1 or not np.all(np.isfinite(self.f)):
+            raise ValueError(f"patient 'constant': force must be a finite vector, got {force!r}")
+
+    def reset(self, rng, plant, task):
+        if self.f.shape[0] != plant.dim:
+            raise ValueError(f"patient 'constant': force has {self.f.shape[0]} components, "
+                             f"plant '{plant.name}' has m = {plant.dim}")
+        return self.f.copy(), np.zeros(0), {"profile": "constant", "force": self.f.tolist()}
+
+
+class NoForce(ConstantForce):
+    name = "none"
+
+    def __init__(self):
+        self.f = None
+
+    def reset(self, rng, plant, task):
+        return np.zeros(plant.dim), np.zeros(0), {"profile": "none"}
+
+
+class ZhangConstantForce(ConstantForce):
+    """Zhang & Cheah's §V-A interference, ``f_h = 0.08·[10, 10, 10]`` N on the 3-D RRR."""
+
+    name = "zhang"
+
+    def __init__(self, force=(0.8, 0.8, 0.8)):
+        super().__init__(force)

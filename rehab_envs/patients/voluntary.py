@@ -1,0 +1,95 @@
+"""Voluntary intent: what the patient tries to do before impairment limits it *(ours)*.
+
+The patient follows the task's desired motion with an internal controller in interaction
+coordinates (per coordinate i, ``e = x_target − x``, ``ė = ẋ_d − ẋ``)::
+
+    f_int = ff·D0 ẍ_d                               feed-forward (internal model)
+          + D0 (ω_i² e(t)   + 2ζω_i ė(t))            intrinsic impedance, no delay
+          + D0 (ω_v² e(t−τ) + 2ζω_v ė(t−τ))          voluntary PD on the perceived error
+
+- *Internal model* ``D0``: the diagonal of the plant's task-space inertia at the task's
+  start posture (``plant.kernels.model``). Gains are set as natural frequencies on it, so
+  one parameter set means the same on a 2-kg hand plant and a 0.1-kg·m² joint. Gravity is
+  not in the internal model (every controller of the suite compensates it).
+- *Why two loops*: a double integrator under a PD with τ = 0.2 s of delay is unstable
+  above ω ≈ 0.4/τ ≈ 2 rad/s (phase margin 76° − 2.06·ωτ for ζ = 1), far below human
+  tracking bandwidth. Humans are stable because muscle visco-elasticity about the
+  commanded (equilibrium) trajectory acts without delay (equilibrium-point control,
+  Flash 1987; Shadmehr & Mussa-Ivaldi); the delayed loop only corrects. With ω_i = 2π·1 Hz,
+  ω_v = 2π·0.5 Hz is stable for τ up to 0.3 s (checked by simulation in the tests).
+- *Reaction delay* τ: a ring buffer of the perceived (e, ė) in the patient memory; the
+  delay is ``round(τ/dt)`` steps, resolved exactly for dt ≥ :data:`DT_MIN_S`
+  (longer delays saturate at the buffer length).
+- *Motor noise*: signal-dependent (Harris & Wolpert 1998), ``f ← f (1 + σ n)`` with ``n`` an
+  Ornstein–Uhlenbeck process of unit variance and correlation time τ_n, discretised
+  exactly (``n ← a n + √(1−a²) ξ``, ``a = e^{−dt/τ_n}``) so its effect does not depend on dt.
+- *Capacity*: the result is clipped per coordinate to ``±capacity_i · (1 − M_F,i)``,
+  ``capacity = plant.human_capacity × strength`` and ``1 − M_F`` the fatigue model's
+  residual capacity. Strength 0 ⇒ no voluntary force at all.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: smallest control step at which the reaction delay is resolved exactly
+DT_MIN_S = 2.5e-4
+
+
+def buffer_length(delay_s: float) -> int:
+    return int(np.ceil(delay_s / DT_MIN_S)) + 2
+
+
+@njit(cache=True)
+def perceive_delayed(e, ed, buf, head, buf_len, delay_s, dt):
+    """Write (e, ė) into the ring buffer at ``head``; return the values ``round(τ/dt)``
+    steps old and the next head. ``buf`` is a flat view of ``buf_len × 2m`` floats."""
+    m = e.shape[0]
+    buf[head * 2 * m:head * 2 * m + m] = e
+    buf[head * 2 * m + m:(head + 1) * 2 * m] = ed
+    n_d = int(delay_s / dt + 0.5)
+    if n_d > buf_len - 1:
+        n_d = buf_len - 1
+    r = head - n_d
+    if r < 0:
+        r += buf_len
+    e_d = buf[r * 2 * m:r * 2 * m + m].copy()
+    ed_d = buf[r * 2 * m + m:(r + 1) * 2 * m].copy()
+    nxt = head + 1
+    if nxt >= buf_len:
+        nxt = 0
+    return e_d, ed_d, nxt
+
+
+@njit(cache=True)
+def intent_force(e, ed, e_del, ed_del, xdd_d, mass, w_i, w_v, zeta, ff_gain):
+    """Feed-forward + undelayed intrinsic impedance + delayed voluntary PD (per coordinate)."""
+    m = e.shape[0]
+    f = np.empty(m)
+    for i in range(m):
+        f[i] = mass[i] * (ff_gain * xdd_d[i]
+                          + w_i * w_i * e[i] + 2.0 * zeta * w_i * ed[i]
+                          + w_v * w_v * e_del[i] + 2.0 * zeta * w_v * ed_del[i])
+    return f
+
+
+@njit(cache=True)
+def motor_noise(f, state, xi, frac, tau_s, dt):
+    """Signal-dependent OU noise; updates ``state`` in place."""
+    a = np.exp(-dt / tau_s)
+    b = np.sqrt(1.0 - a * a)
+    m = f.shape[0]
+    out = np.empty(m)
+    for i in range(m):
+        state[i] = a * state[i] + b * xi[i]
+        out[i] = f[i] * (1.0 + frac * state[i])
+    return out
+
+
+@njit(cache=True)
+def saturate(f, limit):
+    m = f.shape[0]
+    out = np.empty(m)
+    for i in range(m):
+        out[i] = min(max(f[i], -limit[i]), limit[i])
+    return out
