@@ -27,7 +27,7 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from rehab_envs.patients.impaired import ImpairedPatient, build
+from rehab_envs.patients.impaired import build, impaired_force
 from rehab_envs.patients import layout as L
 from rehab_envs.patients.params import FIELDS, PatientParams
 
@@ -125,7 +125,7 @@ class Population:
 
     n_noise = L.N_NOISE
     diag_names = L.DIAG_NAMES
-    force = ImpairedPatient.force
+    force = staticmethod(impaired_force)
 
     def __init__(self, name: str, dists: Mapping[str, Dist], description: str = "",
                  mixture: Mapping[str, tuple[float, "Population"]] | None = None):
