@@ -26,10 +26,9 @@ from numba import njit
 from rehab_envs.core.linalg import mv
 
 
-@njit
-def ct_control(t, s, des, f_meas, assist, ctrl_p, mem, dt, model, regressor, model_p):
+@njit(cache=True)
+def ct_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
     """``ctrl_p = [scale_ff, kp_1..kp_m, kd_1..kd_m]``; ``assist = [g]``; diag = [|e|, g]."""
-    x, xd, D, C, G = model(s, model_p)
     m = x.shape[0]
     g = assist[0]
     ff_scale = g if ctrl_p[0] > 0.5 else 1.0
@@ -56,6 +55,7 @@ class ComputedTorque:
 
     name = "ct"
     control = staticmethod(ct_control)
+    reference = None
     assist_names = ("gain",)
     assist_units = ("1",)
     diag_names = ("error_norm", "gain")

@@ -3,9 +3,9 @@
 Why a fixed ABI: the controller + patient + physics loop runs 1,000 times per simulated
 second and dominates training time. Numpy's per-call overhead on 2x2 math (tens of µs per
 step) would make it 10x slower than MuJoCo itself, so every hot-path function is a pure
-``numba.njit`` function of float64 arrays, passed as a first-class function to
-:func:`run_substeps`. The same functions are ordinary callables from Python, which is how
-the tests exercise them one by one (``NUMBA_DISABLE_JIT=1`` turns them into plain Python).
+``numba.njit(cache=True)`` function of float64 arrays at module level. The same functions
+are ordinary callables from Python, which is how the tests exercise them one by one
+(``NUMBA_DISABLE_JIT=1`` turns them into plain Python).
 
 Conventions (m = interaction dimension, n_s = plant state size, n_u = actuator count):
 
@@ -15,9 +15,9 @@ Task
 Plant (state ``s`` is the plant's own vector, opaque to controllers)
     ``observe(s, plant_p) -> (x (m), xdot (m))``   true interaction coordinates.
     ``model(s, p) -> (x, xdot, D (m,m), C (m,m), G (m))``   task-space model
-        ``D xddot + C xdot + G = F`` evaluated with parameter array ``p``; controllers call
-        it with ``model_p``, which may differ from the true ``plant_p`` (model error, or a
-        part of the system left out).
+        ``D xddot + C xdot + G = F`` evaluated with parameter array ``p``; the loop calls it
+        with ``model_p``, which may differ from the true ``plant_p`` (model error, or a part
+        of the system left out).
     ``regressor(s, v, a, p) -> Y (m, n_theta)`` with ``Y @ theta(p) = D a + C v + G``
         (``C`` evaluated at the true ``xdot``); plants without one return shape (m, 0).
     ``actuate(s, F_cmd, plant_p) -> (u (n_u), F_eff (m))``   actuator commands after
@@ -29,8 +29,11 @@ Plant (state ``s`` is the plant's own vector, opaque to controllers)
         controller sees (sensor model; ``noise`` is a row of standard normals).
 
 Controller (``mem`` is the controller's explicit memory, updated in place)
-    ``control(t, s, des, f_meas, assist, ctrl_p, mem, dt, model, regressor, model_p)
-        -> (F_cmd (m), diag (n_cd))``
+    ``control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt)
+        -> (F_cmd (m), diag (n_cd))``   with the model terms evaluated by the loop.
+    ``reference(t, x, xd, des, f_meas, assist, ctrl_p, mem, dt) -> (v (m), a (m))``
+        optional: where an adaptive controller wants the regressor ``Y = regressor(s, v, a,
+        model_p)``; without it Y has shape (m, 0) and is not computed.
     ``assist`` holds the physical assistance parameters chosen by the policy.
 
 Patient (``mem`` likewise)
@@ -38,98 +41,29 @@ Patient (``mem`` likewise)
     ``F_robot`` is the robot's interaction force of the previous step (what the patient
     feels); ``noise`` is a row of standard normals drawn from the env's seeded generator.
 
-Caching: functions that take other kernels as arguments (``rk4``, ``control_step``,
-``run_substeps`` and every controller's ``control``) must be plain ``@njit`` — numba's disk
-cache cannot pickle a specialisation on a function type ("underlying object has vanished").
-Leaf kernels use ``@njit(cache=True)``.
+One step (zero-order hold over ``dt``): desired -> patient force -> measured force ->
+model (+ regressor) -> controller -> actuator limits -> RK4 of the plant with ``u`` and
+``f_h`` held. Each step writes one row of the log (see :class:`LogLayout`).
 
-One step of :func:`run_substeps` (zero-order hold over ``dt``): desired -> patient force ->
-measured force -> controller -> actuator limits -> RK4 of the plant with ``u`` and ``f_h``
-held. Each step writes one row of the log (see :class:`LogLayout`).
+Why the loop is generated: numba cannot disk-cache a function that receives another
+kernel as an argument (it becomes a "dynamic global"), and compiling the composed loop
+takes 5-15 s — paid by every process (tests, training workers, evaluation). So
+:func:`make_runner` writes a tiny module per composition that imports the component
+kernels by name and defines the loop with ``cache=True``; its file name hashes the
+package's sources, so an edit to any kernel yields a fresh module.
 """
 from __future__ import annotations
 
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numba import njit
-
-
-@njit
-def rk4(deriv, s, u, f_h, p, dt):
-    """Classical 4th-order Runge-Kutta step of ``sdot = deriv(s, u, f_h, p)``."""
-    k1 = deriv(s, u, f_h, p)
-    k2 = deriv(s + 0.5 * dt * k1, u, f_h, p)
-    k3 = deriv(s + 0.5 * dt * k2, u, f_h, p)
-    k4 = deriv(s + dt * k3, u, f_h, p)
-    return s + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-@njit
-def control_step(t, s, assist, desired, task_p, observe, model, regressor, actuate, measure,
-                 plant_p, model_p, control, ctrl_p, ctrl_mem, force, pat_p, pat_mem,
-                 noise_row, n_pat_noise, F_prev, dt, log_row):
-    """Everything of one step except the physics: returns ``(u, f_h, F_eff)``.
-
-    Shared by the analytic loop below and the MuJoCo backend's Python loop, so both
-    backends run the identical controller and patient.
-    """
-    m = F_prev.shape[0]
-    des = desired(t, task_p)
-    x, xd = observe(s, plant_p)
-    f_h, pdiag = force(t, x, xd, des, F_prev, pat_p, pat_mem, noise_row[:n_pat_noise], dt)
-    f_meas = measure(s, f_h, plant_p, noise_row[n_pat_noise:])
-    F_cmd, cdiag = control(t, s, des, f_meas, assist, ctrl_p, ctrl_mem, dt, model, regressor,
-                           model_p)
-    u, F_eff = actuate(s, F_cmd, plant_p)
-    # log row: t | x | xdot | des (3m) | f_h | f_meas | F_cmd | F_eff | u | cdiag | pdiag
-    o = 0
-    log_row[o] = t
-    o += 1
-    log_row[o:o + m] = x
-    o += m
-    log_row[o:o + m] = xd
-    o += m
-    log_row[o:o + 3 * m] = des
-    o += 3 * m
-    log_row[o:o + m] = f_h
-    o += m
-    log_row[o:o + m] = f_meas
-    o += m
-    log_row[o:o + m] = F_cmd
-    o += m
-    log_row[o:o + m] = F_eff
-    o += m
-    nu = u.shape[0]
-    log_row[o:o + nu] = u
-    o += nu
-    log_row[o:o + cdiag.shape[0]] = cdiag
-    o += cdiag.shape[0]
-    log_row[o:o + pdiag.shape[0]] = pdiag
-    return u, f_h, F_eff
-
-
-@njit
-def run_substeps(s, t0, dt, n_sub, assist, desired, task_p, observe, model, regressor, actuate,
-                 deriv, measure, plant_p, model_p, control, ctrl_p, ctrl_mem, force, pat_p,
-                 pat_mem, noise, n_pat_noise, F_prev, log):
-    """Run ``n_sub`` steps of the analytic plant; returns ``(s, F_prev, n_done)``.
-
-    Stops early (``n_done < n_sub``) if the state becomes non-finite, returning the last
-    finite state so the env can terminate cleanly instead of propagating NaN.
-    """
-    for k in range(n_sub):
-        t = t0 + k * dt
-        u, f_h, F_eff = control_step(t, s, assist, desired, task_p, observe, model, regressor,
-                                     actuate, measure, plant_p, model_p, control, ctrl_p,
-                                     ctrl_mem, force, pat_p, pat_mem, noise[k], n_pat_noise,
-                                     F_prev, dt, log[k])
-        s_new = rk4(deriv, s, u, f_h, plant_p, dt)
-        if not np.all(np.isfinite(s_new)):
-            return s, F_prev, k
-        s = s_new
-        F_prev = F_eff
-    return s, F_prev, n_sub
 
 
 @dataclass(frozen=True)
@@ -166,27 +100,167 @@ class LogLayout:
         return out
 
 
+# ---- the composed loop --------------------------------------------------------------------
+
+@njit(cache=True)
+def no_reference(t, x, xd, des, f_meas, assist, ctrl_p, mem, dt):
+    """Reference of a controller that needs no regressor."""
+    return np.zeros(x.shape[0]), np.zeros(x.shape[0])
+
+
+@njit(cache=True)
+def no_regressor(s, v, a, p):
+    return np.zeros((v.shape[0], 0))
+
+
+_LOOP_SOURCE = """
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def control_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem,
+                 noise_row, n_pat_noise, F_prev, dt, log_row):
+    m = F_prev.shape[0]
+    des = task_desired(t, task_p)
+    x, xd = plant_observe(s, plant_p)
+    f_h, pdiag = patient_force(t, x, xd, des, F_prev, pat_p, pat_mem, noise_row[:n_pat_noise], dt)
+    f_meas = plant_measure(s, f_h, plant_p, noise_row[n_pat_noise:])
+    xm, xdm, D, C, G = plant_model(s, model_p)
+    v, a = ctrl_reference(t, xm, xdm, des, f_meas, assist, ctrl_p, ctrl_mem, dt)
+    Y = plant_regressor(s, v, a, model_p)
+    F_cmd, cdiag = ctrl_control(t, xm, xdm, D, C, G, Y, des, f_meas, assist, ctrl_p, ctrl_mem, dt)
+    u, F_eff = plant_actuate(s, F_cmd, plant_p)
+    # log row: t | x | xdot | des (3m) | f_h | f_meas | F_cmd | F_eff | u | cdiag | pdiag
+    log_row[0] = t
+    o = 1
+    for blk in (x, xd, des, f_h, f_meas, F_cmd, F_eff, u, cdiag, pdiag):
+        n = blk.shape[0]
+        log_row[o:o + n] = blk
+        o += n
+    return u, f_h, F_eff
+
+
+@njit(cache=True)
+def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem,
+        noise, n_pat_noise, F_prev, log):
+    # Returns (s, F_prev, n_done); stops early (n_done < n_sub) on a non-finite state and
+    # returns the last finite one, so the env can terminate instead of propagating NaN.
+    for k in range(n_sub):
+        t = t0 + k * dt
+        u, f_h, F_eff = control_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem,
+                                     pat_p, pat_mem, noise[k], n_pat_noise, F_prev, dt, log[k])
+        k1 = plant_deriv(s, u, f_h, plant_p)
+        k2 = plant_deriv(s + 0.5 * dt * k1, u, f_h, plant_p)
+        k3 = plant_deriv(s + 0.5 * dt * k2, u, f_h, plant_p)
+        k4 = plant_deriv(s + dt * k3, u, f_h, plant_p)
+        s_new = s + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if not np.all(np.isfinite(s_new)):
+            return s, F_prev, k
+        s = s_new
+        F_prev = F_eff
+    return s, F_prev, n_sub
+"""
+
+_SLOTS = ("task_desired", "plant_observe", "plant_model", "plant_regressor", "plant_actuate",
+          "plant_deriv", "plant_measure", "ctrl_reference", "ctrl_control", "patient_force")
 _RUNNERS: dict = {}
 
 
-def make_runner(desired, observe, model, regressor, actuate, deriv, measure, control, force):
-    """``run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
-    pat_mem, noise, n_pat_noise, F_prev, log)``: :func:`run_substeps` with the component
-    kernels bound.
+def _where(fn, slot: str) -> tuple[str, str]:
+    """(module, name) under which a kernel can be imported; clear error otherwise."""
+    py = getattr(fn, "py_func", None)
+    if py is None:
+        raise ValueError(f"{slot}: {fn!r} is not a numba.njit function")
+    mod, name = py.__module__, py.__name__
+    module = sys.modules.get(mod)
+    if mod == "__main__" or module is None or getattr(module, name, None) is not fn:
+        raise ValueError(f"{slot}: kernel {py.__qualname__!r} must be a module-level "
+                         f"@njit function of an importable module (found in {mod!r})")
+    return mod, name
 
-    Why: numba type-checks a function-typed argument on every call (≈6 µs each, ≈100 µs per
-    call for the nine kernels); a closure that captures them passes only arrays. Memoised
-    per composition, so each (plant, controller, patient, task) compiles once per process.
+
+def _source_digest(modules) -> str:
+    """Hash of the package's own sources and of any other module a kernel comes from."""
+    h = hashlib.sha256(_LOOP_SOURCE.encode())
+    pkg = Path(__file__).resolve().parents[1]
+    files = sorted(pkg.rglob("*.py"))
+    for mod in sorted(set(modules)):
+        f = getattr(sys.modules[mod], "__file__", None)
+        if f and not Path(f).resolve().is_relative_to(pkg):
+            files.append(Path(f))
+    for f in files:
+        h.update(str(f.relative_to(f.anchor)).encode())
+        h.update(f.read_bytes())
+    import numba
+    h.update(numba.__version__.encode())
+    return h.hexdigest()[:20]
+
+
+def cache_dir() -> Path:
+    """Where generated loops (and numba's cache of them) live: $REHAB_ENVS_CACHE_DIR or
+    ~/.cache/rehab_envs/kernels."""
+    d = os.environ.get("REHAB_ENVS_CACHE_DIR") or Path.home() / ".cache" / "rehab_envs" / "kernels"
+    return Path(d)
+
+
+def _remove_stale(d: Path, prefix: str, keep: str) -> None:
+    """Drop loops of the same composition generated from older sources (and their caches)."""
+    for old in list(d.glob(f"{prefix}*.py")) + list((d / "__pycache__").glob(f"{prefix}*")):
+        if not old.name.startswith(keep[:-3]):
+            try:
+                old.unlink()
+            except OSError:
+                pass
+
+
+def make_runner(desired, observe, model, regressor, actuate, deriv, measure, control, force,
+                reference=None):
+    """The composed loop for one (task, plant, controller, patient): a module with
+    ``run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
+    pat_mem, noise, n_pat_noise, F_prev, log) -> (s, F_prev, n_done)`` and
+    ``control_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem,
+    noise_row, n_pat_noise, F_prev, dt, log_row) -> (u, f_h, F_eff)`` (the MuJoCo backend
+    uses the latter, so both backends run the identical controller and patient).
     """
-    key = (desired, observe, model, regressor, actuate, deriv, measure, control, force)
-    run = _RUNNERS.get(key)
-    if run is None:
-        @njit
-        def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
-                pat_mem, noise, n_pat_noise, F_prev, log):
-            return run_substeps(s, t0, dt, n_sub, assist, desired, task_p, observe, model,
-                                regressor, actuate, deriv, measure, plant_p, model_p, control,
-                                ctrl_p, ctrl_mem, force, pat_p, pat_mem, noise, n_pat_noise,
-                                F_prev, log)
-        _RUNNERS[key] = run
-    return run
+    if reference is None:
+        reference, regressor = no_reference, no_regressor
+    fns = (desired, observe, model, regressor, actuate, deriv, measure, reference, control, force)
+    key = fns
+    if key in _RUNNERS:
+        return _RUNNERS[key]
+    where = [_where(fn, slot) for fn, slot in zip(fns, _SLOTS)]
+    digest = _source_digest(mod for mod, _ in where)
+    names = hashlib.sha256(repr(where).encode()).hexdigest()[:12]
+    modname = f"rehab_loop_{names}_{digest}"
+    lines = ["# Generated by rehab_envs.core.kernel.make_runner: do not edit.",
+             *(f"from {mod} import {name} as {slot}" for (mod, name), slot in zip(where, _SLOTS))]
+    text = "\n".join(lines) + "\n" + _LOOP_SOURCE
+    d = cache_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"{modname}.py"
+    if not path.exists() or path.read_text() != text:
+        fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{modname}.", suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+        _remove_stale(d, f"rehab_loop_{names}_", path.name)
+    spec = importlib.util.spec_from_file_location(modname, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = module
+    spec.loader.exec_module(module)
+    _RUNNERS[key] = module
+    return module
+
+
+def run_substeps(s, t0, dt, n_sub, assist, desired, task_p, observe, model, regressor, actuate,
+                 deriv, measure, plant_p, model_p, control, ctrl_p, ctrl_mem, force, pat_p,
+                 pat_mem, noise, n_pat_noise, F_prev, log, reference=None):
+    """Run ``n_sub`` steps of a composition given its kernels; returns ``(s, F_prev, n_done)``.
+
+    Convenience for tests and scripts: builds (or reuses) the composed loop and calls it.
+    """
+    runner = make_runner(desired, observe, model, regressor, actuate, deriv, measure, control,
+                         force, reference)
+    return runner.run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem,
+                      pat_p, pat_mem, noise, n_pat_noise, F_prev, log)

@@ -40,7 +40,7 @@ import gymnasium as gym
 import numpy as np
 
 from rehab_envs import registry
-from rehab_envs.core.kernel import LogLayout, control_step, make_runner
+from rehab_envs.core.kernel import LogLayout, make_runner
 from rehab_envs.metrics import EpisodeAccumulator
 from rehab_envs.patients import make_patient
 
@@ -155,8 +155,9 @@ class AssistEnv(gym.Env):
         self._renderer = None
         self._s = None
         k = self.plant.kernels
-        self._run = make_runner(self.task.desired, k.observe, k.model, k.regressor, k.actuate,
-                                k.deriv, k.measure, self.controller.control, self.patient.force)
+        self._loop = make_runner(self.task.desired, k.observe, k.model, k.regressor, k.actuate,
+                                 k.deriv, k.measure, self.controller.control,
+                                 self.patient.force, getattr(self.controller, "reference", None))
 
     # -- descriptions -----------------------------------------------------------------
     def observation_fields(self) -> list[tuple[str, int, str]]:
@@ -279,7 +280,7 @@ class AssistEnv(gym.Env):
 
     # -- pieces ---------------------------------------------------------------------------
     def _run_analytic(self, n, noise, log):
-        return self._run(self._s, self._t, self.dt_s, n, self._assist, self._task_p,
+        return self._loop.run(self._s, self._t, self.dt_s, n, self._assist, self._task_p,
                          self._plant_p, self._model_p, self._ctrl_p, self._ctrl_mem, self._pat_p,
                          self._pat_mem, noise, self._n_pnoise, self._F_prev, log)
 
@@ -296,15 +297,13 @@ class AssistEnv(gym.Env):
     def _run_mujoco(self, n, noise, log):
         import mujoco
         model, data = self._mj
-        k = self.plant.kernels
+        step = self._loop.control_step
         s, F_prev = self._s, self._F_prev
         for i in range(n):
-            u, f_h, F_eff = control_step(
-                self._t + i * self.dt_s, s, self._assist, self.task.desired, self._task_p,
-                k.observe, k.model, k.regressor, k.actuate, k.measure, self._plant_p,
-                self._model_p, self.controller.control, self._ctrl_p, self._ctrl_mem,
-                self.patient.force, self._pat_p, self._pat_mem, noise[i], self._n_pnoise,
-                F_prev, self.dt_s, log[i])
+            u, f_h, F_eff = step(self._t + i * self.dt_s, s, self._assist, self._task_p,
+                                 self._plant_p, self._model_p, self._ctrl_p, self._ctrl_mem,
+                                 self._pat_p, self._pat_mem, noise[i], self._n_pnoise, F_prev,
+                                 self.dt_s, log[i])
             self.plant.mujoco_apply(model, data, u, f_h)
             mujoco.mj_step(model, data)
             s_new = self.plant.mujoco_state(model, data)
