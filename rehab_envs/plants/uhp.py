@@ -1004,17 +1004,34 @@ class UHP:
 
 
 # ---- MJCF --------------------------------------------------------------------------------
-_SLIDER_DROP_M = 0.10     # slider (motor-equivalent) sits this far below the pulley's side
+# Each cable leaves its pulley almost at the top, at an exit site δ beyond and ε below the
+# top tangent, so MuJoCo's wrapped arc is the eq-3 wrap r θ and little else (MuJoCo spreads
+# the out-of-plane offset over the whole wrapped span; a short span keeps that second-order
+# difference to eq 3's straight-run model below 0.1 mm). The sliders move along the cable.
+_EXIT_DX_M = 0.001
+_EXIT_DZ_M = 5e-6
+_SLIDER_RUN_M = 0.10      # exit site -> slider (upper cables)
 _LOW_Z_M = -0.35          # return run of the lower cables
-_EXIT_M = 0.001
+_RETURN_X_M = 0.25        # where the return run comes back up behind the slider
+_BOT_OFF_M = 0.02         # slider's far-side site
+
+
+def _exit_wrap(r: float) -> float:
+    """Arc angle from the pulley top to the exit site's tangent point plus that tangent length
+    divided by r (so that r * value is the extra rest length)."""
+    xi, Z = _EXIT_DX_M, r - _EXIT_DZ_M
+    rho = np.hypot(xi, Z)
+    th = np.arctan2(xi, Z) - np.arccos(r / rho)
+    return th + np.sqrt(rho ** 2 - r ** 2) / r
 
 
 def _tendon_rest_lengths(pp: UHPParams) -> list[float]:
-    """Lengths of the four MJCF spatial tendons at P_Tr = 0, q_m = 0 (straight + arcs)."""
+    """Lengths of the four MJCF spatial tendons at P_Tr = 0, q_m = 0 (A, B, C, D)."""
     r1, r2, l1, l2 = pp.r_p1_m, pp.r_p2_m, pp.l1_m, pp.l2_m
-    up = l1 + 0.5 * np.pi * r1 + _EXIT_M + (_SLIDER_DROP_M - _EXIT_M)
-    low = (l2 + 0.5 * np.pi * r2 + _EXIT_M + (-r2 - _EXIT_M - _LOW_Z_M) + (l2 + r2 + l1 + r1)
-           + ((-r1 - _SLIDER_DROP_M - 0.02) - _LOW_Z_M))
+    up = l1 + r1 * _exit_wrap(r1) + _SLIDER_RUN_M
+    low = (l2 + r2 * _exit_wrap(r2) + (_LOW_Z_M + _EXIT_DZ_M) * -1.0
+           + (l2 + l1 + 2 * _EXIT_DX_M + _RETURN_X_M) + (-_EXIT_DZ_M - _LOW_Z_M)
+           + (_RETURN_X_M - _SLIDER_RUN_M - _BOT_OFF_M))
     return [up, up, low, low]
 
 
@@ -1030,8 +1047,8 @@ def uhp_mjcf(pp: UHPParams, timestep_s: float = 0.0005) -> str:
       from above, lower ones via the return run from below), with stiffness k and a
       dead-band ``springlength = [0, L_rest − l_0i]``: the pretensioned spring pulls, a slack
       cable carries no force. MuJoCo wraps the out-of-plane offset as a helix over the whole
-      wrapped path while eq 3 puts it in the straight run, a second-order difference
-      (≤ 0.3 mm at the workspace edge) reported by the tests.
+      wrapped span while eq 3 puts it in the straight run; with the exit sites just past the
+      pulley tops this second-order difference stays below 0.1 mm (tested).
     - Friction: applied by the backend from ``u[2:4]`` (the same implicit Coulomb torque as the
       analytic model).
     """
@@ -1058,16 +1075,16 @@ def uhp_mjcf(pp: UHPParams, timestep_s: float = 0.0005) -> str:
     k = pp.spring_k_n_per_m
     lim = pp.motor_torque_limit_nm
     cyl = 'type="cylinder" contype="0" conaffinity="0" rgba="0.5 0.5 0.5 1"'
-    sd = _SLIDER_DROP_M
+    dx, dz = _EXIT_DX_M, _EXIT_DZ_M
     springs = []
     names = ("A", "B", "C", "D")
     paths = (
         '<site site="tr"/><geom geom="p1x" sidesite="p1x_side"/><site site="a_exit"/><site site="s1_top"/>',
         '<site site="tr"/><geom geom="p1y" sidesite="p1y_side"/><site site="b_exit"/><site site="s2_top"/>',
         '<site site="tr"/><geom geom="p2x" sidesite="p2x_side"/><site site="c_exit"/><site site="c_low"/>'
-        '<site site="c_corner"/><site site="s1_bot"/>',
+        '<site site="c_corner"/><site site="c_up"/><site site="s1_bot"/>',
         '<site site="tr"/><geom geom="p2y" sidesite="p2y_side"/><site site="d_exit"/><site site="d_low"/>'
-        '<site site="d_corner"/><site site="s2_bot"/>',
+        '<site site="d_corner"/><site site="d_up"/><site site="s2_bot"/>',
     )
     for i in range(4):
         springs.append(f'<spatial name="S{names[i]}" stiffness="{k:.9g}" '
@@ -1091,14 +1108,16 @@ def uhp_mjcf(pp: UHPParams, timestep_s: float = 0.0005) -> str:
     <site name="p2x_side" pos="{l2} 0 {r2}"/>
     <site name="p1y_side" pos="0 {l1} {r1}"/>
     <site name="p2y_side" pos="0 {-l2} {r2}"/>
-    <site name="a_exit" pos="{-l1 - r1} 0 {-r1 - _EXIT_M}"/>
-    <site name="b_exit" pos="0 {l1 + r1} {-r1 - _EXIT_M}"/>
-    <site name="c_exit" pos="{l2 + r2} 0 {-r2 - _EXIT_M}"/>
-    <site name="c_low" pos="{l2 + r2} 0 {_LOW_Z_M}"/>
-    <site name="c_corner" pos="{-l1 - r1} 0 {_LOW_Z_M}"/>
-    <site name="d_exit" pos="0 {-l2 - r2} {-r2 - _EXIT_M}"/>
-    <site name="d_low" pos="0 {-l2 - r2} {_LOW_Z_M}"/>
-    <site name="d_corner" pos="0 {l1 + r1} {_LOW_Z_M}"/>
+    <site name="a_exit" pos="{-l1 - dx} 0 {-dz}"/>
+    <site name="b_exit" pos="0 {l1 + dx} {-dz}"/>
+    <site name="c_exit" pos="{l2 + dx} 0 {-dz}"/>
+    <site name="c_low" pos="{l2 + dx} 0 {_LOW_Z_M}"/>
+    <site name="c_corner" pos="{-l1 - dx - _RETURN_X_M} 0 {_LOW_Z_M}"/>
+    <site name="c_up" pos="{-l1 - dx - _RETURN_X_M} 0 {-dz}"/>
+    <site name="d_exit" pos="0 {-l2 - dx} {-dz}"/>
+    <site name="d_low" pos="0 {-l2 - dx} {_LOW_Z_M}"/>
+    <site name="d_corner" pos="0 {l1 + dx + _RETURN_X_M} {_LOW_Z_M}"/>
+    <site name="d_up" pos="0 {l1 + dx + _RETURN_X_M} {-dz}"/>
     <body name="gimbal" pos="0 0 {l3}">
       <joint name="alpha" type="hinge" axis="0 1 0"/>
       {inertial((0, 0, 0), tiny, (tiny, tiny, tiny))}
@@ -1127,26 +1146,26 @@ def uhp_mjcf(pp: UHPParams, timestep_s: float = 0.0005) -> str:
         <site name="h5" pos="0 0 {pp.l9_m}"/>
       </body>
     </body>
-    <body name="slider1" pos="{-l1 - r1} 0 {-r1 - sd}">
-      <joint name="slider1" type="slide" axis="0 0 -1" armature="{pp.motor_inertia_kgm2[0] / r1**2:.9g}"
+    <body name="slider1" pos="{-l1 - dx - _SLIDER_RUN_M} 0 {-dz}">
+      <joint name="slider1" type="slide" axis="-1 0 0" armature="{pp.motor_inertia_kgm2[0] / r1**2:.9g}"
              damping="{pp.motor_viscous_nms_per_rad[0] / r1**2:.9g}"/>
       {inertial((0, 0, 0), slider_mass, (tiny, tiny, tiny))}
       <site name="s1_top" pos="0 0 0"/>
-      <site name="s1_bot" pos="0 0 -0.02"/>
+      <site name="s1_bot" pos="{-_BOT_OFF_M} 0 0"/>
     </body>
-    <body name="slider2" pos="0 {l1 + r1} {-r1 - sd}">
-      <joint name="slider2" type="slide" axis="0 0 -1" armature="{pp.motor_inertia_kgm2[1] / r1**2:.9g}"
+    <body name="slider2" pos="0 {l1 + dx + _SLIDER_RUN_M} {-dz}">
+      <joint name="slider2" type="slide" axis="0 1 0" armature="{pp.motor_inertia_kgm2[1] / r1**2:.9g}"
              damping="{pp.motor_viscous_nms_per_rad[1] / r1**2:.9g}"/>
       {inertial((0, 0, 0), slider_mass, (tiny, tiny, tiny))}
       <site name="s2_top" pos="0 0 0"/>
-      <site name="s2_bot" pos="0 0 -0.02"/>
+      <site name="s2_bot" pos="0 {_BOT_OFF_M} 0"/>
     </body>
   </worldbody>
   <tendon>
     {"".join(springs)}
   </tendon>
   <equality>
-    <connect site1="h4" site2="h5" solref="0.001 1" solimp="0.99 0.999 0.0001"/>
+    <connect site1="h4" site2="h5" solref="0.001 1" solimp="0.9999 0.9999 0.0001"/>
   </equality>
   <actuator>
     <motor name="m1" joint="slider1" gear="{1.0 / r1:.12g}" ctrllimited="true" ctrlrange="{-lim} {lim}"/>
