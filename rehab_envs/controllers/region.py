@@ -1,0 +1,537 @@
+"""Region-based passivity controller of Zhang & Cheah (seed 003, §III eqs 3-25).
+
+The paper writes the controller in joint space (τ = τ_m + τ_i). Here it is written in the
+interaction coordinates x (dimension m) so that it runs on every plant through the kernel
+ABI (DESIGN.md §1). For a non-redundant plant (J square) the joint-space law maps exactly,
+because with J⁺ = J⁻¹ the modifier matrix is 𝓜 = J⁻¹(I − A)J:
+
+    s      = 𝓜⁻¹ s_q = J⁻¹ s_x,          s_x = ẋ − ẋ_r,   ẋ_r = (I − A)⁻¹ (ẋ_f − α k_p δx)
+    −𝓜ᵀJᵀ k_p δx  →  −(I − A)ᵀ k_p δx          (eq 3 term a, task-space force)
+    Y_d θ̂        →  Y(s, ẋ_r, ẍ_r) θ̂ = D̂ ẍ_r + Ĉ ẋ_r + Ĝ  (Y_d = JᵀY, eq 3 term c)
+    θ̂̇ = −L Y_dᵀ s = −L Yᵀ s_x                   (eq 9)
+    Jᵀ C_x        →  C_x                          (eq 19)
+
+so ``F = −(I − A)ᵀ k_p δx − K_s s_x + Y θ̂ + C_x``. One deliberate difference: the
+sliding gain K_s acts on s_x in interaction coordinates (N·s/m) — the ABI gives a controller
+no Jacobian, so the paper's joint-space ``−K_s s`` (N·m·s/rad) cannot be formed. The
+storage function is unchanged, ``V = ½ s_xᵀ D̂ s_x + P_t(δx) + ½ Δθᵀ L⁻¹ Δθ``
+(= ½ sᵀMs + …, eq 33), and the dissipation is ``W = s_xᵀ K_s s_x + α k_p² ‖δx‖²``.
+
+Pieces (equation numbers of seed 003):
+
+- eq 5: ``x_d = x_i + w(Δx)(x_des − x_i)``, δx = x − x_d, Δx = x − x_des.
+- eq 7 printed ``A_jk = ∂w/∂x_k · x_des,j``; differentiating eq 5 gives x_des − x_i in place
+  of x_des (the paper's x_i = 0 hides this), and so in eq 12. Here ``A = u ∇wᵀ`` with
+  u = x_des − x_i, ẋ_f = w ẋ_des − A ẋ_des (eq 8 text), ẋ_d = A ẋ + ẋ_f (eq 12).
+- eq 10, with y = (a_t² − ‖Δx‖²)/(a_t² − a_r²): the printed weight
+  ``1 − {[‖Δx‖²/a_t² − 1]⁴ − [a_r²/a_t² − 1]⁴}⁴ / [a_r²/a_t² − 1]^16`` equals
+  ``w = 1 − (1 − y⁴)⁴`` (the same function, numerically safe; C² at a_r and a_t).
+- eqs 16-17: ``k_p = k_1 max(0, f_p)² exp(−a(ρ² − ρ_h²))``, f_p = 1 − exp(−a(ρ² − ρ_h²)),
+  ρ = ‖δx‖/ℓ. The paper's experimental radii (a_i = 0.0191 m for a_h = 0, k_1 = 0.5,
+  a = 0.3) only come out with δx in **centimetres**, so ρ is measured in the unit
+  ``kp_length_unit_m`` = ℓ (0.01 for the experiment preset, 1 for the simulation preset)
+  and k_1, p are per that unit (N/cm, like the force k_p ρ in N). In SI the force is
+  ψ = (k_p/ℓ) δx and its potential ``P_t = ℓ k_1 f_p³/(6a)`` (eq 29 for ℓ = 1).
+- radii: ∂k_p/∂ρ = 0 at exp(−a(ρ² − ρ_h²)) = 1/3, so ``a_i = ℓ √(ρ_h² + ln 3 / a)``;
+  ``a_r`` solves k_p = p: ``a_r = ℓ √(ρ_h² − ln u*/a)`` with u* the root in (0, 1/3) of
+  (1 − u)² u = p/k_1 — independent of a_h, so a_r follows an action a_h at no cost.
+  ``a_t = a_r + h_t``. Regions by ‖Δx‖: H-DR [0, a_h], R-DR (a_h, a_r], S-SR beyond
+  (transitional (a_r, a_t], stable beyond a_t).
+- quantisation (§III-A †2): k_p ≡ 0 where ‖δx‖ > a_r (the paper's "y ≡ 0 if |y| < p"),
+  which makes k_p exactly 0 in the safety-stop region; P_t is evaluated at
+  min(‖δx‖, a_r), so ∇P_t = k_p δx still holds and V stays an exact storage function.
+- eqs 8/14: no measured acceleration: ẍ_r is the analytic time derivative of ẋ_r as a
+  function of (x, ẋ, x_des, ẋ_des, ẍ_des) (the paper's point of the modifier matrix).
+- eqs 19-25: interaction controller in task space: retaining / projecting / canceling by
+  the angle γ between f_h and −s_x (β, σ), the cos² projection on the nearest edge of the
+  retaining cone (in the plane of −s_x and f_h, so it holds for m = 2, 3, 4), μ_x (eq 23),
+  μ_s; ``C_x + f_h = 0`` in the safety-stop region. ``s_xᵀ(C_x + f_h) ≤ 0`` always.
+
+The modifier matrix ``I − A`` (rank-one update of I) is singular where
+``d = 1 − ∇wᵀu = 0``, which happens inside the transitional band whenever Δx has a
+component toward x_i. The paper only says its inverse is "saturated". Recipe used here
+(Sherman–Morrison with a damped scalar): ``(I − A)⁻¹ ≈ I + c u ∇wᵀ`` with
+``c = d / (d² + (ε ‖u‖‖∇w‖)²)``, ε = ``modifier_damping`` (default 0.1). It is exact to a
+relative ε²‖u‖²‖∇w‖²/d² away from the singularity, smooth (so ẍ_r stays analytic), and
+bounded: ‖(I − A)⁻¹ − I‖ ≤ 1/(2ε). V̇ = −W + s_xᵀ(C_x + f_h) holds exactly wherever k_p = 0
+(the whole band when x_i is far, as the paper assumes) and up to that relative error
+elsewhere. ``h_t = 0`` selects the hard-switch variant: w jumps from 1 to 0 at a_r,
+A ≡ 0 and no inverse is needed (x_d, hence V, jumps at the switch).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from rehab_envs.core.linalg import mtv, mv
+
+# ---- ctrl_p layout --------------------------------------------------------------------
+# [0] m  [1] k1  [2] a (default)  [3] alpha  [4] p  [5] -ln u*  [6] h_t  [7] beta  [8] sigma
+# [9] w_s  [10] kp_length_unit_m  [11] modifier_damping  [12] interaction on  [13] n_theta
+# [14] band speed cap  [15] band acceleration cap
+# [16:16+m] K_s  [16+m:16+2m] x_i  [16+2m:16+2m+n_theta] L (diagonal)
+_CAPV, _CAPA, _HDR = 14, 15, 16
+
+DIAG_NAMES = ("region", "e_r", "dx_norm", "ddx_norm", "k_p", "w", "det_modifier", "s_x_norm",
+              "V_kinetic", "V_potential", "W_dissipation", "interaction_mode", "a_h", "a_r",
+              "safety")
+"""``region``: 0 human-dominant, 1 robot-dominant, 2 safety-stop (transitional or stable;
+``w`` < 1 tells which); ``e_r = max(‖Δx‖ − a_h, 0)``; ``dx_norm`` = ‖Δx‖, ``ddx_norm`` = ‖δx‖;
+``k_p`` in N/m; ``det_modifier`` = det(I − A); ``V_kinetic`` = ½ s_xᵀ D̂ s_x (D̂ of model_p),
+``V_potential`` = P_t; ``W_dissipation`` = s_xᵀK_s s_x + α k_p²‖δx‖²;
+``interaction_mode``: 0 retaining, 1 projecting, 2 canceling, 3 cancelled by region
+(safety stop), −1 no force or s_x = 0; ``safety``: 1 on the step the end effector enters
+the safety-stop region from the human- or robot-dominant region (a safety-stop event; the
+env counts diag ``safety`` as its safety events)."""
+
+
+def _u_star(p_over_k1: float) -> float:
+    """Root in (0, 1/3) of (1 − u)² u = p/k1 (bisection; the function increases there)."""
+    if not 0 < p_over_k1 < 4.0 / 27.0:
+        raise ValueError(f"region radii: need 0 < p/k1 < 4/27 (max of k_p/k1), got {p_over_k1}")
+    lo, hi = 0.0, 1.0 / 3.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if (1 - mid) ** 2 * mid < p_over_k1:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def region_radii(k1: float, a: float, a_h: float, p: float,
+                 length_unit_m: float = 1.0) -> tuple[float, float]:
+    """(a_i, a_r) in metres for eq 17 with δx measured in ``length_unit_m`` (§III-A †2).
+
+    a_i: outer radius of the increasing R-DR (∂k_p/∂‖δx‖ = 0); a_r: where k_p falls to the
+    quantisation step p. ``a_h`` is in metres. ``length_unit_m = 0.01`` reproduces the
+    experiment's printed a_i (δx in cm).
+    """
+    for name, v in (("k1", k1), ("a", a), ("p", p), ("length_unit_m", length_unit_m)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"region_radii: {name} must be finite and > 0, got {v}")
+    if not (np.isfinite(a_h) and a_h >= 0):
+        raise ValueError(f"region_radii: a_h must be finite and >= 0 m, got {a_h}")
+    rh2 = (a_h / length_unit_m) ** 2
+    a_i = length_unit_m * math.sqrt(rh2 + math.log(3.0) / a)
+    a_r = length_unit_m * math.sqrt(rh2 - math.log(_u_star(p / k1)) / a)
+    return a_i, a_r
+
+
+@njit(cache=True)
+def kp_value(dd2, a_h, a, k1, ell, a_r, cut):
+    """(k_p [N/m], dk_p/d‖δx‖² , P_t) at ‖δx‖² = dd2 (eqs 16-17, 29; see module doc)."""
+    if cut and dd2 > a_r * a_r:
+        r2 = a_r * a_r / (ell * ell)
+        zero = True
+    else:
+        r2 = dd2 / (ell * ell)
+        zero = False
+    ex = math.exp(-a * (r2 - (a_h / ell) ** 2))
+    f = 1.0 - ex
+    if f <= 0.0:
+        return 0.0, 0.0, 0.0
+    P = ell * k1 * f * f * f / (6.0 * a)
+    if zero:
+        return 0.0, 0.0, P
+    k = (k1 / ell) * f * f * ex
+    dk = (k1 / ell) / (ell * ell) * a * ex * f * (2.0 * ex - f)
+    return k, dk, P
+
+
+@njit(cache=True)
+def weight(r2, a_r, h_t):
+    """(w, dw/d‖Δx‖², d²w/d(‖Δx‖²)²) of eq 10 (hard switch if h_t <= 0)."""
+    if r2 <= a_r * a_r:
+        return 1.0, 0.0, 0.0
+    if h_t <= 0.0:
+        return 0.0, 0.0, 0.0
+    a_t = a_r + h_t
+    if r2 >= a_t * a_t:
+        return 0.0, 0.0, 0.0
+    kap = 1.0 / (a_t * a_t - a_r * a_r)
+    y = (a_t * a_t - r2) * kap
+    y4 = y ** 4
+    g = 1.0 - y4
+    w = 1.0 - g ** 4
+    w1 = -16.0 * kap * y ** 3 * g ** 3
+    w2 = 48.0 * kap * kap * y * y * g * g * (1.0 - 5.0 * y4)
+    return w, w1, w2
+
+
+@njit(cache=True)
+def interaction_result(f_h, s_x, region, mu_x, beta, sigma, w_s):
+    """``C_x + f_h`` of eqs 21-22 and the interaction mode (see DIAG_NAMES)."""
+    m = f_h.shape[0]
+    out = np.zeros(m)
+    if region == 2:
+        return out, 3.0
+    fn = 0.0
+    sn = 0.0
+    fs = 0.0
+    for i in range(m):
+        fn += f_h[i] * f_h[i]
+        sn += s_x[i] * s_x[i]
+        fs += f_h[i] * s_x[i]
+    fn = math.sqrt(fn)
+    sn = math.sqrt(sn)
+    if fn == 0.0 or sn == 0.0:
+        return out, -1.0
+    mu_s = 1.0 if sn >= w_s else math.sin(0.5 * math.pi * sn / w_s) ** 2
+    cg = -fs / (fn * sn)                       # cos γ, γ = ∠(f_h, −s_x)
+    cg = min(1.0, max(-1.0, cg))
+    gam = math.acos(cg)
+    scale = mu_s * mu_x
+    if gam <= beta:
+        for i in range(m):
+            out[i] = scale * f_h[i]
+        return out, 0.0
+    if sigma > 0.0 and gam <= beta + sigma:
+        # nearest edge of the retaining cone: in the plane of n = −s_x/‖s_x‖ and f_h
+        tn = 0.0
+        t = np.empty(m)
+        for i in range(m):
+            t[i] = f_h[i] / fn - cg * (-s_x[i] / sn)
+            tn += t[i] * t[i]
+        tn = math.sqrt(tn)
+        cb, sb = math.cos(beta), math.sin(beta)
+        mag = scale * fn * math.cos(0.5 * math.pi * (gam - beta) / sigma) ** 2
+        for i in range(m):
+            e = cb * (-s_x[i] / sn) + (sb * t[i] / tn if tn > 0.0 else 0.0)
+            out[i] = mag * e
+        return out, 1.0
+    return out, 2.0
+
+
+@njit(cache=True)
+def _cap(vec, cap):
+    n = 0.0
+    for i in range(vec.shape[0]):
+        n += vec[i] * vec[i]
+    n = math.sqrt(n)
+    if n > cap:
+        return vec * (cap / n)
+    return vec
+
+
+@njit(cache=True)
+def _core(x, xd, des, assist, ctrl_p):
+    """Everything of eqs 4-18 at one instant; shared by :func:`region_reference` and
+    :func:`region_control` (pure, so the two calls agree)."""
+    m = x.shape[0]
+    k1, alpha, lnu = ctrl_p[1], ctrl_p[3], ctrl_p[5]
+    h_t = ctrl_p[6]
+    ell, eps = ctrl_p[10], ctrl_p[11]
+    a_h = assist[0]
+    a = assist[1] if assist.shape[0] > 1 else ctrl_p[2]
+    a_r = ell * math.sqrt((a_h / ell) ** 2 + lnu / a)
+    xdes = des[:m]
+    vdes = des[m:2 * m]
+    ades = des[2 * m:3 * m]
+    # Δx, u = x_des − x_i and their rates
+    Dx = x - xdes
+    Dv = xd - vdes
+    u = np.empty(m)
+    for i in range(m):
+        u[i] = xdes[i] - ctrl_p[_HDR + m + i]
+    r2 = 0.0
+    r2d = 0.0
+    for i in range(m):
+        r2 += Dx[i] * Dx[i]
+        r2d += 2.0 * Dx[i] * Dv[i]
+    w, w1, w2 = weight(r2, a_r, h_t)
+    wd = w1 * r2d
+    v = 2.0 * w1 * Dx                      # ∇w
+    vd = 2.0 * (w2 * r2d) * Dx + 2.0 * w1 * Dv
+    # weighted error (eqs 4-5) and its rate
+    dx = x - (xdes - u) - w * u            # x − x_i − w u
+    ddx = xd - wd * u - w * vdes
+    dd2 = 0.0
+    dxddx = 0.0
+    for i in range(m):
+        dd2 += dx[i] * dx[i]
+        dxddx += dx[i] * ddx[i]
+    k, dk, P = kp_value(dd2, a_h, a, k1, ell, a_r, True)
+    psi = k * dx
+    psid = k * ddx + (2.0 * dk * dxddx) * dx
+    # ẋ_f and ẍ_f
+    vu = 0.0
+    vvd = 0.0
+    vdvd = 0.0
+    vad = 0.0
+    vdu = 0.0
+    uu = 0.0
+    vv = 0.0
+    vvdot = 0.0
+    uvd = 0.0
+    for i in range(m):
+        vu += v[i] * u[i]
+        vvd += v[i] * vdes[i]
+        vdvd += vd[i] * vdes[i]
+        vad += v[i] * ades[i]
+        vdu += vd[i] * u[i]
+        uu += u[i] * u[i]
+        vv += v[i] * v[i]
+        vvdot += v[i] * vd[i]
+        uvd += u[i] * vdes[i]
+    xf = w * vdes - vvd * u
+    xfd = wd * vdes + w * ades - vvd * vdes - (vdvd + vad) * u
+    # saturated (I − A)⁻¹ = I + c u vᵀ (Sherman–Morrison, damped scalar)
+    det = 1.0 - vu
+    detd = -(vdu + vvd)
+    e2 = eps * eps * uu * vv
+    e2d = eps * eps * (2.0 * uvd * vv + uu * 2.0 * vvdot)
+    den = det * det + e2
+    c = det / den
+    cd = ((e2 - det * det) * detd - det * e2d) / (den * den)
+    z = xf - alpha * psi
+    zd = xfd - alpha * psid
+    vz = 0.0
+    vzd = 0.0
+    vdz = 0.0
+    for i in range(m):
+        vz += v[i] * z[i]
+        vzd += v[i] * zd[i]
+        vdz += vd[i] * z[i]
+    xr = z + (c * vz) * u
+    xrd = zd + (cd * vz) * u + (c * vz) * vdes + (c * (vdz + vzd)) * u
+    if 0.0 < w < 1.0:
+        # transitional band only: cap the reference speed and acceleration (module doc)
+        xr = _cap(xr, ctrl_p[_CAPV])
+        xrd = _cap(xrd, ctrl_p[_CAPA])
+    return math.sqrt(r2), a_h, a_r, w, det, k, dd2, P, psi, u, v, xr, xrd
+
+
+@njit(cache=True)
+def uu_vv(u, v):
+    a = 0.0
+    b = 0.0
+    for i in range(u.shape[0]):
+        a += u[i] * u[i]
+        b += v[i] * v[i]
+    return a * b
+
+
+@njit(cache=True)
+def region_reference(t, x, xd, des, f_meas, assist, ctrl_p, mem, dt):
+    """Kernel ABI reference(): (ẋ_r, ẍ_r), where the loop evaluates the regressor."""
+    out = _core(x, xd, des, assist, ctrl_p)
+    return out[11], out[12]
+
+
+@njit(cache=True)
+def region_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
+    """Kernel ABI control(); ``assist = [a_h]`` or ``[a_h, a]``.
+
+    ``mem = [θ̂ (n_θ), previous region]``; θ̂ is updated by eq 9 (explicit Euler over dt).
+    With ``Y`` of shape (m, 0) (a plant without regressor) the adaptive term is the exact
+    model ``D̂ ẍ_r + Ĉ ẋ_r + Ĝ`` of ``model_p``.
+    """
+    m = x.shape[0]
+    alpha, beta, sigma, w_s = ctrl_p[3], ctrl_p[7], ctrl_p[8], ctrl_p[9]
+    inter_on = ctrl_p[12] > 0.5
+    r, a_h, a_r, w, det, k, dd2, P, psi, u, v, xr, xrd = _core(x, xd, des, assist, ctrl_p)
+    sx = xd - xr
+    # motion-related force (eq 3 in task space)
+    up = 0.0
+    for i in range(m):
+        up += u[i] * psi[i]
+    # −(I − A)ᵀ ψ; in the band ‖A‖ = ‖u‖‖∇w‖ is capped at 1/(2ε) like the inverse (module doc)
+    na = math.sqrt(uu_vv(u, v))
+    sat = 1.0 if na * 2.0 * ctrl_p[11] <= 1.0 else 1.0 / (2.0 * ctrl_p[11] * na)
+    F = -psi + (sat * up) * v
+    for i in range(m):
+        F[i] -= ctrl_p[_HDR + i] * sx[i]
+    nth = Y.shape[1]
+    if nth > 0:
+        F += mv(Y, mem[:nth])
+        ys = mtv(Y, sx)
+        for j in range(nth):
+            mem[j] -= dt * ctrl_p[_HDR + 2 * m + j] * ys[j]
+    else:
+        F += mv(D, xrd) + mv(C, xr) + G
+
+    # region and interaction-related force (eqs 19-25)
+    if r <= a_h:
+        region = 0
+        mu_x = 1.0
+    elif r <= a_r:
+        region = 1
+        mu_x = math.sin(0.5 * math.pi * (a_r - r) / (a_r - a_h)) ** 2
+    else:
+        region = 2
+        mu_x = 0.0
+    mode = -1.0
+    if inter_on:
+        res, mode = interaction_result(f_meas, sx, region, mu_x, beta, sigma, w_s)
+        F += res - f_meas
+    prev = mem[mem.shape[0] - 1]
+    event = 1.0 if (region == 2 and (prev == 0.0 or prev == 1.0)) else 0.0
+    mem[mem.shape[0] - 1] = region
+
+    Ds = mv(D, sx)
+    Vk = 0.0
+    Wd = 0.0
+    sn = 0.0
+    for i in range(m):
+        Vk += 0.5 * sx[i] * Ds[i]
+        Wd += ctrl_p[_HDR + i] * sx[i] * sx[i]
+        sn += sx[i] * sx[i]
+    Wd += alpha * k * k * dd2
+    diag = np.empty(15)
+    diag[0] = region
+    diag[1] = max(r - a_h, 0.0)
+    diag[2] = r
+    diag[3] = math.sqrt(dd2)
+    diag[4] = k
+    diag[5] = w
+    diag[6] = det
+    diag[7] = math.sqrt(sn)
+    diag[8] = Vk
+    diag[9] = P
+    diag[10] = Wd
+    diag[11] = mode
+    diag[12] = a_h
+    diag[13] = a_r
+    diag[14] = event
+    return F, diag
+
+
+# ---- the paper's two parameter sets -----------------------------------------------------
+PRESETS = {
+    # §V-A: 3-D RRR simulation (θ̂(0) not printed: the exact θ, since L = 0 and the arm
+    # hangs still in the safety-stop region at the start, which needs gravity compensation)
+    "simulation": dict(a_h_m=0.05, k1=5e4, a=200.0, alpha=0.5, K_s=50.0, L=0.0, beta=0.0,
+                       sigma=0.5 * np.pi, w_s=0.01, h_t=0.01, p=0.1, kp_length_unit_m=1.0,
+                       theta0="model"),
+    # §V-B: 2-DOF experiment (δx in cm in k_p, see module doc)
+    "experiment": dict(a_h_m=0.05, k1=0.5, a=0.3, alpha=1.0, K_s=0.5, L=1e-3, beta=np.pi / 6,
+                       sigma=0.5 * np.pi, w_s=0.01, h_t=0.01, p=1e-3, kp_length_unit_m=0.01,
+                       theta0="zeros"),
+}
+
+
+class RegionController:
+    """Zhang & Cheah's region controller behind the Controller API.
+
+    ``preset`` picks the paper's parameter set ("simulation" §V-A, default, or "experiment"
+    §V-B); keyword overrides replace single values. Units: ``a_h_m`` m; ``k1`` N per
+    ``kp_length_unit_m`` (N/m or N/cm); ``a`` 1/unit²; ``alpha`` m/(N·s); ``K_s`` N·s/m
+    (scalar or per coordinate, interaction coordinates); ``L`` adaptation gain (scalar or per
+    parameter); ``beta``, ``sigma`` rad; ``w_s`` m/s; ``h_t`` m (0 = hard switch); ``p``
+    k_p quantisation step (units of k_1). ``x_i`` the fixed reference (paper: origin).
+    ``theta0``: initial estimate θ̂(0), "model" (the plant's θ), "zeros" or an array.
+
+    Assistance (the policy's action): ``a_h`` ∈ [0, ``a_h_max_m``] m (default range
+    [0, 0.1] m: 0 is the paper's robot-assisting stage, 0.05 m its simulation/Test II), and
+    with ``adjust_width=True`` also ``a`` ∈ [a/4, 4a] of the preset (a ×4 halves the R-DR
+    width a_r − a_h for a_h = 0). a_r is recomputed from (k1, a, a_h, p) at every step.
+    """
+
+    name = "region"
+    control = staticmethod(region_control)
+    reference = staticmethod(region_reference)
+    diag_names = DIAG_NAMES
+
+    def __init__(self, preset: str = "simulation", adjust_width: bool = False,
+                 a_h_max_m: float = 0.1, x_i=None, interaction: bool = True,
+                 modifier_damping: float = 0.1, band_speed_cap: float = 1.0,
+                 band_accel_cap: float = 10.0, **overrides):
+        if preset not in PRESETS:
+            raise ValueError(f"RegionController: unknown preset {preset!r}; allowed: {sorted(PRESETS)}")
+        cfg = dict(PRESETS[preset])
+        bad = set(overrides) - set(cfg)
+        if bad:
+            raise ValueError(f"RegionController: unknown parameter(s) {sorted(bad)}; allowed: "
+                             f"{sorted(cfg)} and adjust_width, a_h_max_m, x_i, interaction, "
+                             "modifier_damping")
+        cfg.update(overrides)
+        self.preset = preset
+        self.cfg = cfg
+        pos = ("k1", "a", "p", "kp_length_unit_m", "w_s")
+        for k in pos:
+            if not (np.isfinite(cfg[k]) and cfg[k] > 0):
+                raise ValueError(f"RegionController: {k} must be finite and > 0, got {cfg[k]}")
+        for k in ("alpha", "h_t"):
+            if not (np.isfinite(cfg[k]) and cfg[k] >= 0):
+                raise ValueError(f"RegionController: {k} must be finite and >= 0, got {cfg[k]}")
+        if not 0 <= cfg["beta"] <= np.pi / 2 or not 0 <= cfg["sigma"] <= np.pi / 2:
+            raise ValueError("RegionController: beta and sigma must be in [0, π/2] rad (§III-B), "
+                             f"got {cfg['beta']}, {cfg['sigma']}")
+        if np.any(np.asarray(cfg["K_s"], float) <= 0) or np.any(np.asarray(cfg["L"], float) < 0):
+            raise ValueError(f"RegionController: K_s must be > 0 and L >= 0, got {cfg['K_s']}, {cfg['L']}")
+        if not (a_h_max_m > 0 and np.isfinite(a_h_max_m)):
+            raise ValueError(f"RegionController: a_h_max_m must be > 0, got {a_h_max_m}")
+        if not (0 <= cfg["a_h_m"] <= a_h_max_m):
+            raise ValueError(f"RegionController: a_h_m must be in [0, {a_h_max_m}] m, got {cfg['a_h_m']}")
+        if not modifier_damping > 0:
+            raise ValueError(f"RegionController: modifier_damping must be > 0, got {modifier_damping}")
+        if not (band_speed_cap > 0 and band_accel_cap > 0):
+            raise ValueError("RegionController: band_speed_cap and band_accel_cap must be > 0, got "
+                             f"{band_speed_cap}, {band_accel_cap}")
+        self.band_caps = (float(band_speed_cap), float(band_accel_cap))
+        self._lnu = -math.log(_u_star(cfg["p"] / cfg["k1"]))
+        self.adjust_width = bool(adjust_width)
+        self.x_i = x_i
+        self.interaction = bool(interaction)
+        self.modifier_damping = float(modifier_damping)
+        a0 = float(cfg["a"])
+        if self.adjust_width:
+            self.assist_names = ("a_h", "a")
+            self.assist_units = ("m", "1/unit²")
+            self.assist_low = np.array([0.0, a0 / 4])
+            self.assist_high = np.array([a_h_max_m, 4 * a0])
+            self.assist_default = np.array([cfg["a_h_m"], a0])
+        else:
+            self.assist_names = ("a_h",)
+            self.assist_units = ("m",)
+            self.assist_low = np.array([0.0])
+            self.assist_high = np.array([a_h_max_m])
+            self.assist_default = np.array([cfg["a_h_m"]])
+
+    def radii(self, a_h: float | None = None, a: float | None = None) -> tuple[float, float]:
+        """(a_i, a_r) in metres for the current parameters."""
+        c = self.cfg
+        return region_radii(c["k1"], c["a"] if a is None else a,
+                            c["a_h_m"] if a_h is None else a_h, c["p"], c["kp_length_unit_m"])
+
+    def _n_theta(self, plant) -> int:
+        return len(plant.theta()) if hasattr(plant, "theta") else 0
+
+    def param_array(self, plant) -> np.ndarray:
+        m = plant.dim
+        c = self.cfg
+        nth = self._n_theta(plant)
+        Ks = np.broadcast_to(np.asarray(c["K_s"], float), (m,))
+        xi = np.zeros(m) if self.x_i is None else np.asarray(self.x_i, float)
+        if xi.shape != (m,):
+            raise ValueError(f"RegionController: x_i needs {m} values for plant {plant.name}, got {xi.shape}")
+        L = np.asarray(c["L"], float)
+        if L.ndim == 0:
+            L = np.full(nth, float(L))
+        if L.shape != (nth,):
+            raise ValueError(f"RegionController: L must be a scalar or {nth} values for plant "
+                             f"{plant.name}, got shape {L.shape}")
+        head = [m, c["k1"], c["a"], c["alpha"], c["p"], self._lnu, c["h_t"], c["beta"],
+                c["sigma"], c["w_s"], c["kp_length_unit_m"], self.modifier_damping,
+                1.0 if self.interaction else 0.0, nth, *self.band_caps]
+        return np.concatenate([np.array(head, float), Ks, xi, L])
+
+    def initial_memory(self, plant, s0) -> np.ndarray:
+        nth = self._n_theta(plant)
+        th0 = self.cfg["theta0"]
+        prev_region = np.array([-1.0])
+        if nth == 0:
+            return prev_region
+        if isinstance(th0, str):
+            if th0 == "model":
+                return np.concatenate([np.asarray(plant.theta(), float), prev_region])
+            if th0 == "zeros":
+                return np.concatenate([np.zeros(nth), prev_region])
+            raise ValueError(f"RegionController: theta0 must be 'model', 'zeros' or an array, got {th0!r}")
+        th0 = np.asarray(th0, float)
+        if th0.shape != (nth,):
+            raise ValueError(f"RegionController: theta0 needs {nth} values, got {th0.shape}")
+        return np.concatenate([th0, prev_region])

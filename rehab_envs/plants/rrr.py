@@ -1,0 +1,513 @@
+"""Spatial 3-link RRR arm of Zhang & Cheah's simulation (seed 003 §V-A).
+
+Paper data: l_1 = l_2 = l_3 = 0.5 m, l_c1 = l_c2 = l_c3 = 0.25 m (joint to COM), m_i = 2 kg,
+I_i = 𝕀₃ kg·m² (isotropic about the COM), with gravity. Interaction coordinates are the
+end-effector position x = (x, y, z) in metres.
+
+Kinematic convention (the paper states none; found by search, see
+``tests/test_rrr.py::test_paper_initial_position``): the *y axis is vertical*.
+
+- joint 1 at the origin rotates about the vertical y axis; link 1 runs up y (length l_1);
+- joints 2 and 3 rotate about the same horizontal axis ``R_y(q_1) ẑ``; links 2 and 3 lie
+  along their body's x axis; q_2 is link 2's elevation, q_3 is relative to link 2.
+
+So ``R_i = R_y(q_1) R_z(q_2) … R_z(q_i)`` and, with ρ = l_2 cos q_2 + l_3 cos(q_2 + q_3),
+
+    x = ρ cos q_1,   y = l_1 + l_2 sin q_2 + l_3 sin(q_2 + q_3),   z = −ρ sin q_1.
+
+Of the 46,656 conventions searched (joint axis and link direction of each link along a
+signed x, y or z body axis, R_i = R_{i−1} R_axis(±q_i)) this is the only one within 0.04 m
+of the printed point (the next best misses by 0.043 m); it maps q0 = [2.3, 2.7, 1.2] rad to
+[0.54302, 0.36981, 0.60775] m (printed [0.5430, 0.3698, 0.6078]: equal to the printed
+4 digits) and ‖x0 − x_des(0)‖ = 0.33658 m (printed 0.3366). Gravity therefore acts along −y (g = 9.81 m/s²,
+*ours*: the paper gives no value).
+
+Dynamics (eq 1 of the paper): ``M q̈ + C(q, q̇) q̇ + g(q) = τ + Jᵀ f_h`` with the
+Newton–Euler form of C (per link ``m J_cᵀ J̇_c + I (J_ωᵀ J̇_ω + J_ωᵀ [ω]× J_ω)``), for which
+``Ṁ − 2C`` is skew-symmetric, i.e. ``C = ½Ṁ + S`` with S skew as the paper writes it. The
+dynamics are linear in 4 parameters per link, θ_i = [m_i, m_i l_ci, m_i l_ci², I_i]
+(θ ∈ ℝ¹²; the paper's adaptive simulation uses L = 0_{4×4}, i.e. some 4-parameter lumping it
+does not give; with L = 0 the choice does not matter). The kernels read θ from the
+parameter array, so a model-error ``model_p`` is just a different θ.
+
+Actuators (*ours*, the paper gives none): τ = Jᵀ F at the three joints, saturated at
+±150 N·m per joint. Why 150: it is the rated torque of the shoulder/elbow joints of a
+UR5-class arm of similar size (0.85 m reach, 5 kg payload) and ~7.5× the largest static
+gravity torque of this arm (19.6 N·m at the shoulder with links 2-3 horizontal), so the
+limit does not bind while the arm follows the paper's circle but does bound the very
+large forces the paper's k_1 = 5e4 N/m can command (tens of kN at ‖δx‖ ≈ a_i).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from rehab_envs.core.components import PlantKernels
+from rehab_envs.core.linalg import inv, mm, mtm, mtv, mv
+
+
+@dataclass(frozen=True)
+class RRRParams:
+    """Parameters of the RRR arm (SI units). Defaults: seed 003 §V-A unless marked."""
+
+    lengths_m: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    com_m: tuple[float, float, float] = (0.25, 0.25, 0.25)        # joint → COM
+    masses_kg: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    inertias_kgm2: tuple[float, float, float] = (1.0, 1.0, 1.0)   # isotropic, about COM
+    gravity_m_s2: float = 9.81                                   # *ours*: along −y
+    torque_limit_nm: float = 150.0                               # *ours*, see module doc
+    workspace_margin_m: float = 0.02          # *ours*: distance kept from singular poses
+    hand_capacity_n: float = 40.0             # *ours*: healthy hand force per axis
+    rho_sign: float = -1.0    # IK branch: sign of ρ (the paper's q0 has ρ < 0)
+    elbow_sign: float = 1.0   # IK branch: sign of sin q_3 (the paper's q0 has q_3 = 1.2)
+
+    def __post_init__(self):
+        for name in ("lengths_m", "com_m", "masses_kg", "inertias_kgm2"):
+            v = np.asarray(getattr(self, name), float)
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                raise ValueError(f"RRRParams.{name} needs 3 finite values, got {getattr(self, name)}")
+        if np.any(np.asarray(self.lengths_m) <= 0):
+            raise ValueError(f"RRRParams.lengths_m must be > 0, got {self.lengths_m}")
+        if np.any(np.asarray(self.masses_kg) < 0) or np.any(np.asarray(self.inertias_kgm2) < 0):
+            raise ValueError("RRRParams.masses_kg and inertias_kgm2 must be >= 0, got "
+                             f"{self.masses_kg}, {self.inertias_kgm2}")
+        if not (self.gravity_m_s2 >= 0 and np.isfinite(self.gravity_m_s2)):
+            raise ValueError(f"RRRParams.gravity_m_s2 must be finite and >= 0, got {self.gravity_m_s2}")
+        if not (self.torque_limit_nm > 0):
+            raise ValueError(f"RRRParams.torque_limit_nm must be > 0, got {self.torque_limit_nm}")
+        if self.rho_sign not in (-1.0, 1.0) or self.elbow_sign not in (-1.0, 1.0):
+            raise ValueError("RRRParams.rho_sign and elbow_sign must be ±1, got "
+                             f"{self.rho_sign}, {self.elbow_sign}")
+        if not (0 <= self.workspace_margin_m < 0.5 * min(self.lengths_m)):
+            raise ValueError("RRRParams.workspace_margin_m must be in [0, min(l)/2), got "
+                             f"{self.workspace_margin_m}")
+
+
+# ---- parameter array layout (one place) -------------------------------------------------
+# [0:3] link lengths   [3:6] COM distances   [6] gravity (along −y)   [7] torque limit
+# [8:20] θ: per link (m, m·l_c, m·l_c², I)
+_P_LEN_, _P_COM, _P_G, _P_TLIM, _P_TH, _P_N = 0, 3, 6, 7, 8, 20
+N_THETA = 12
+
+
+def theta(params: RRRParams) -> np.ndarray:
+    """The 12 dynamic parameters θ = [m_i, m_i l_ci, m_i l_ci², I_i]_{i=1..3}."""
+    out = []
+    for m, c, inertia in zip(params.masses_kg, params.com_m, params.inertias_kgm2):
+        out += [m, m * c, m * c * c, inertia]
+    return np.array(out, float)
+
+
+def param_array(params: RRRParams, theta_override: np.ndarray | None = None) -> np.ndarray:
+    out = np.zeros(_P_N)
+    out[_P_LEN_:_P_LEN_ + 3] = params.lengths_m
+    out[_P_COM:_P_COM + 3] = params.com_m
+    out[_P_G] = params.gravity_m_s2
+    out[_P_TLIM] = params.torque_limit_nm
+    th = theta(params) if theta_override is None else np.asarray(theta_override, float)
+    if th.shape != (N_THETA,) or not np.all(np.isfinite(th)):
+        raise ValueError(f"RRR: theta must be {N_THETA} finite values, got shape {th.shape}")
+    out[_P_TH:_P_TH + N_THETA] = th
+    return out
+
+
+# ---- kinematics -----------------------------------------------------------------------
+
+@njit(cache=True)
+def _cross(a, b):
+    out = np.empty(3)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+@njit(cache=True)
+def frames(q, p):
+    """Joint points P[i], joint axes Z[i], link directions E[i] (rows, world frame), and x."""
+    c1, s1 = np.cos(q[0]), np.sin(q[0])
+    P = np.zeros((3, 3))
+    Z = np.zeros((3, 3))
+    E = np.zeros((3, 3))
+    Z[0, 1] = 1.0
+    E[0, 1] = 1.0
+    P[1, 1] = p[_P_LEN_]
+    Z[1, 0] = s1
+    Z[1, 2] = c1
+    Z[2, 0] = s1
+    Z[2, 2] = c1
+    a2 = q[1]
+    a3 = q[1] + q[2]
+    E[1, 0] = c1 * np.cos(a2)
+    E[1, 1] = np.sin(a2)
+    E[1, 2] = -s1 * np.cos(a2)
+    E[2, 0] = c1 * np.cos(a3)
+    E[2, 1] = np.sin(a3)
+    E[2, 2] = -s1 * np.cos(a3)
+    for k in range(3):
+        P[2, k] = P[1, k] + p[_P_LEN_ + 1] * E[1, k]
+    x = np.empty(3)
+    for k in range(3):
+        x[k] = P[2, k] + p[_P_LEN_ + 2] * E[2, k]
+    return P, Z, E, x
+
+
+@njit(cache=True)
+def forward_kinematics(q, p):
+    """End-effector position x(q) in metres."""
+    return frames(q, p)[3]
+
+
+@njit(cache=True)
+def _jacobians(q, qd, p):
+    """Per-link Jacobians and their time derivatives (columns = joints).
+
+    Jo[i]: velocity of link i's origin (joint i), Je[i]: d(e_i)/dt = ω_i × e_i,
+    Jw[i]: angular velocity; Jod, Jed, Jwd their time derivatives; J, Jd the end effector's;
+    W[i] = ω_i. Uses ∂(point)/∂q_j = z_j × (point − p_j), ż_j = ω_{j−1} × z_j.
+    """
+    P, Z, E, x = frames(q, p)
+    W = np.zeros((3, 3))          # ω_i
+    Zd = np.zeros((3, 3))         # ż_j
+    acc = np.zeros(3)
+    for i in range(3):
+        Zd[i] = _cross(acc, Z[i])
+        acc = acc + Z[i] * qd[i]
+        W[i] = acc
+    Jo = np.zeros((3, 3, 3))
+    Je = np.zeros((3, 3, 3))
+    Jw = np.zeros((3, 3, 3))
+    Jod = np.zeros((3, 3, 3))
+    Jed = np.zeros((3, 3, 3))
+    Jwd = np.zeros((3, 3, 3))
+    # point velocities: joint points and the end effector
+    Pv = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(i):
+            Pv[i] += _cross(Z[j], P[i] - P[j]) * qd[j]
+    xv = np.zeros(3)
+    for j in range(3):
+        xv += _cross(Z[j], x - P[j]) * qd[j]
+    for i in range(3):
+        ed = _cross(W[i], E[i])
+        for j in range(i + 1):
+            Jw[i, :, j] = Z[j]
+            Jwd[i, :, j] = Zd[j]
+            Je[i, :, j] = _cross(Z[j], E[i])
+            Jed[i, :, j] = _cross(Zd[j], E[i]) + _cross(Z[j], ed)
+            if j < i:
+                r = P[i] - P[j]
+                Jo[i, :, j] = _cross(Z[j], r)
+                Jod[i, :, j] = _cross(Zd[j], r) + _cross(Z[j], Pv[i] - Pv[j])
+    J = np.zeros((3, 3))
+    Jd = np.zeros((3, 3))
+    for j in range(3):
+        r = x - P[j]
+        J[:, j] = _cross(Z[j], r)
+        Jd[:, j] = _cross(Zd[j], r) + _cross(Z[j], xv - Pv[j])
+    return Jo, Je, Jw, Jod, Jed, Jwd, J, Jd, W, x, xv
+
+
+@njit(cache=True)
+def jacobian(q, p):
+    """ẋ = J(q) q̇."""
+    return _jacobians(q, np.zeros(3), p)[6]
+
+
+@njit(cache=True)
+def _skewmul(w, A):
+    """[w]× A (A 3×n)."""
+    out = np.empty_like(A)
+    for j in range(A.shape[1]):
+        out[:, j] = _cross(w, A[:, j])
+    return out
+
+
+# ---- joint-space dynamics ---------------------------------------------------------------
+
+@njit(cache=True)
+def joint_dynamics(q, qd, p):
+    """(M, C, g) of ``M q̈ + C q̇ + g = τ + Jᵀ f_h`` with θ read from ``p``."""
+    Jo, Je, Jw, Jod, Jed, Jwd, J, Jd, W, x, xv = _jacobians(q, qd, p)
+    M = np.zeros((3, 3))
+    C = np.zeros((3, 3))
+    g = np.zeros(3)
+    grav = p[_P_G]
+    for i in range(3):
+        o = _P_TH + 4 * i
+        m, h, k, I = p[o], p[o + 1], p[o + 2], p[o + 3]
+        Joi, Jei, Jwi = Jo[i], Je[i], Jw[i]
+        oe = mtm(Joi, Jei)
+        M += m * mtm(Joi, Joi) + h * (oe + oe.T) + k * mtm(Jei, Jei) + I * mtm(Jwi, Jwi)
+        C += (m * mtm(Joi, Jod[i]) + h * (mtm(Joi, Jed[i]) + mtm(Jei, Jod[i]))
+              + k * mtm(Jei, Jed[i]) + I * (mtm(Jwi, Jwd[i]) + mtm(Jwi, _skewmul(W[i], Jwi))))
+        for j in range(3):
+            g[j] += grav * (m * Joi[1, j] + h * Jei[1, j])
+    return M, C, g
+
+
+@njit(cache=True)
+def joint_regressor(q, qd, qr_d, qr_dd, p):
+    """Y_d (3×12) with ``Y_d θ = M q̈_r + C(q, q̇) q̇_r + g`` (C = ½Ṁ + S, paper's eq 9 text)."""
+    Jo, Je, Jw, Jod, Jed, Jwd, J, Jd, W, x, xv = _jacobians(q, qd, p)
+    Y = np.zeros((3, N_THETA))
+    grav = p[_P_G]
+    for i in range(3):
+        ao = mv(Jo[i], qr_dd) + mv(Jod[i], qr_d)
+        ae = mv(Je[i], qr_dd) + mv(Jed[i], qr_d)
+        aw = mv(Jw[i], qr_dd) + mv(Jwd[i], qr_d) + _cross(W[i], mv(Jw[i], qr_d))
+        cm = mtv(Jo[i], ao)
+        ch = mtv(Jo[i], ae) + mtv(Je[i], ao)
+        ck = mtv(Je[i], ae)
+        ci = mtv(Jw[i], aw)
+        for j in range(3):
+            Y[j, 4 * i] = cm[j] + grav * Jo[i][1, j]
+            Y[j, 4 * i + 1] = ch[j] + grav * Je[i][1, j]
+            Y[j, 4 * i + 2] = ck[j]
+            Y[j, 4 * i + 3] = ci[j]
+    return Y
+
+
+# ---- the kernel ABI ---------------------------------------------------------------------
+
+@njit(cache=True)
+def observe(s, p):
+    q = s[:3]
+    J = jacobian(q, p)
+    return forward_kinematics(q, p), mv(J, s[3:6])
+
+
+@njit(cache=True)
+def task_model(s, p):
+    """(x, ẋ, D̂, Ĉ, Ĝ): D̂ = J⁻ᵀMJ⁻¹, Ĉ = J⁻ᵀ(C − M J⁻¹ J̇)J⁻¹, Ĝ = J⁻ᵀ g."""
+    q = s[:3]
+    qd = s[3:6]
+    M, C, g = joint_dynamics(q, qd, p)
+    Jo, Je, Jw, Jod, Jed, Jwd, J, Jd, W, x, xv = _jacobians(q, qd, p)
+    Ji = inv(J)
+    D = mtm(Ji, mm(M, Ji))
+    Cx = mtm(Ji, mm(C - mm(M, mm(Ji, Jd)), Ji))
+    G = mtv(Ji, g)
+    return x, xv, D, Cx, G
+
+
+model = task_model
+
+
+@njit(cache=True)
+def regressor(s, v, a, p):
+    """Task-space Y (3×12) with ``Y θ = D̂ a + Ĉ(s) v + Ĝ`` (= J⁻ᵀ Y_d(q, q̇, J⁻¹v, J⁻¹(a − J̇J⁻¹v)))."""
+    q = s[:3]
+    qd = s[3:6]
+    J = jacobian(q, p)
+    Jd = _jacobians(q, qd, p)[7]
+    Ji = inv(J)
+    qv = mv(Ji, v)
+    qa = mv(Ji, a - mv(Jd, qv))
+    return mtm(Ji, joint_regressor(q, qd, qv, qa, p))
+
+
+@njit(cache=True)
+def actuate(s, F_cmd, p):
+    """Joint torques τ = Jᵀ F saturated at ±limit, and the force F_eff = J⁻ᵀ τ they make."""
+    J = jacobian(s[:3], p)
+    tau = mtv(J, F_cmd)
+    lim = p[_P_TLIM]
+    for i in range(3):
+        tau[i] = min(max(tau[i], -lim), lim)
+    return tau, mtv(inv(J), tau)
+
+
+@njit(cache=True)
+def deriv(s, u, f_h, p):
+    """ṡ for s = [q, q̇]: q̈ = M⁻¹(τ + Jᵀ f_h − C q̇ − g)."""
+    q = s[:3]
+    qd = s[3:6]
+    M, C, g = joint_dynamics(q, qd, p)
+    J = jacobian(q, p)
+    rhs = u + mtv(J, f_h) - mv(C, qd) - g
+    qdd = mv(inv(M), rhs)
+    out = np.empty(6)
+    out[:3] = qd
+    out[3:] = qdd
+    return out
+
+
+@njit(cache=True)
+def measure(s, f_h, p, noise):
+    """An ideal end-effector force sensor."""
+    return f_h.copy()
+
+
+# ---- plain-numpy helpers (tests, reset, rendering) --------------------------------------
+
+def inverse_kinematics(x, params: RRRParams) -> np.ndarray:
+    """Joint angles reaching x on the configured branch (rho_sign, elbow_sign); ValueError if out of reach."""
+    x = np.asarray(x, float)
+    l1, l2, l3 = params.lengths_m
+    rho = params.rho_sign * np.hypot(x[0], x[2])
+    h = x[1] - l1
+    c3 = (rho * rho + h * h - l2 * l2 - l3 * l3) / (2 * l2 * l3)
+    if not -1.0 <= c3 <= 1.0:
+        raise ValueError(f"RRR: x = {x.tolist()} m is out of reach (|x − shoulder| must be in "
+                         f"[{abs(l2 - l3)}, {l2 + l3}] m)")
+    q3 = params.elbow_sign * np.arccos(c3)
+    q2 = np.arctan2(h, rho) - np.arctan2(l3 * np.sin(q3), l2 + l3 * np.cos(q3))
+    q1 = np.arctan2(-x[2] / rho, x[0] / rho) if rho != 0 else 0.0
+    return np.array([q1, q2, q3])
+
+
+def link_kinetic_energy(q, qd, params: RRRParams) -> float:
+    """Σ ½ m |v_COM|² + ½ I |ω|², straight from the COM velocities (independent of θ)."""
+    p = param_array(params)
+    q = np.asarray(q, float)
+    qd = np.asarray(qd, float)
+    h = 1e-7
+    P, Z, E, x = frames(q, p)
+    ke = 0.0
+    w = np.zeros(3)
+    for i in range(3):
+        w = w + Z[i] * qd[i]
+        com = lambda qq: frames(qq, p)[0][i] + params.com_m[i] * frames(qq, p)[2][i]  # noqa: E731
+        v = (com(q + h * qd) - com(q - h * qd)) / (2 * h)
+        ke += 0.5 * params.masses_kg[i] * v @ v + 0.5 * params.inertias_kgm2[i] * w @ w
+    return float(ke)
+
+
+class RRR:
+    """The RRR arm behind the :class:`~rehab_envs.core.components.Plant` API."""
+
+    name = "rrr"
+    dim = 3
+    n_state = 6
+    n_u = 3
+    n_sensor_noise = 0
+    coord_names = ("x", "y", "z")
+    coord_unit = "m"
+    force_unit = "N"
+    kernels = PlantKernels(observe=observe, model=model, regressor=regressor, actuate=actuate,
+                           deriv=deriv, measure=measure)
+    paper_q0_rad = (2.3, 2.7, 1.2)   # seed 003 §V-A
+
+    def __init__(self, params: RRRParams | None = None, **overrides):
+        if params is not None and overrides:
+            raise ValueError("RRR: pass either params= or field overrides, not both")
+        try:
+            self.params = params or RRRParams(**overrides)
+        except TypeError as exc:
+            raise ValueError(f"RRR: {exc}; allowed fields: {sorted(RRRParams.__dataclass_fields__)}") from None
+        self.human_capacity = np.full(3, self.params.hand_capacity_n)
+        self._p = param_array(self.params)
+
+    # -- Plant API --
+    def param_array(self) -> np.ndarray:
+        return self._p.copy()
+
+    def model_param_array(self, theta: np.ndarray | None = None, **variant) -> np.ndarray:
+        """``model_p``: the true parameters, or with the dynamic parameters replaced by ``theta``."""
+        if variant:
+            raise ValueError(f"RRR.model_param_array: unknown variant {sorted(variant)}; allowed: theta")
+        return param_array(self.params, theta)
+
+    def theta(self) -> np.ndarray:
+        return theta(self.params)
+
+    def state_from_joints(self, q, qd=(0.0, 0.0, 0.0)) -> np.ndarray:
+        return np.concatenate([np.asarray(q, float), np.asarray(qd, float)])
+
+    def initial_state(self, x0, xdot0) -> np.ndarray:
+        x0 = np.asarray(x0, float)
+        if x0.shape != (3,) or not self.contains(x0):
+            raise ValueError(f"RRR: start {np.asarray(x0).tolist()} m is outside the workspace")
+        q = inverse_kinematics(x0, self.params)
+        qd = np.linalg.solve(jacobian(q, self._p), np.asarray(xdot0, float))
+        return np.concatenate([q, qd])
+
+    def contains(self, x) -> bool:
+        """Reachable and away from the singularities det J = l2 l3 sin q3 · ρ = 0.
+
+        Keeps ``workspace_margin_m`` from full stretch / fold (|x − shoulder| within
+        [|l2 − l3| + margin, l2 + l3 − margin]) and from the vertical axis through joint 1.
+        """
+        x = np.asarray(x, float)
+        if x.shape != (3,) or not np.all(np.isfinite(x)):
+            return False
+        l1, l2, l3 = self.params.lengths_m
+        mg = self.params.workspace_margin_m
+        d = np.linalg.norm(x - np.array([0.0, l1, 0.0]))
+        return bool(abs(l2 - l3) + mg <= d <= l2 + l3 - mg and np.hypot(x[0], x[2]) >= mg)
+
+    # -- MuJoCo backend --
+    def mjcf(self) -> str:
+        return rrr_mjcf(self.params)
+
+    def mujoco_model(self):
+        import mujoco
+        return mujoco.MjModel.from_xml_string(self.mjcf())
+
+    def mujoco_reset(self, model, data, s) -> None:
+        import mujoco
+        data.qpos[:] = s[:3]
+        data.qvel[:] = s[3:6]
+        data.qfrc_applied[:] = 0.0
+        data.ctrl[:] = 0.0
+        mujoco.mj_forward(model, data)
+
+    def mujoco_state(self, model, data) -> np.ndarray:
+        return np.concatenate([data.qpos[:3], data.qvel[:3]])
+
+    def mujoco_apply(self, model, data, u, f_h) -> None:
+        import mujoco
+        data.ctrl[:3] = u
+        data.qfrc_applied[:] = 0.0
+        sid = model.site("ee").id
+        mujoco.mj_applyFT(model, data, np.asarray(f_h, float), np.zeros(3),
+                          data.site_xpos[sid].copy(), model.site_bodyid[sid], data.qfrc_applied)
+
+
+def rrr_mjcf(params: RRRParams, timestep_s: float = 0.001) -> str:
+    """MJCF of the same arm, every number from ``params``; hinge angles equal q."""
+    L, Lc, m, I = params.lengths_m, params.com_m, params.masses_kg, params.inertias_kgm2
+    lim = params.torque_limit_nm
+    tiny = 1e-9
+    col = "0.2 0.4 0.8 1"
+
+    def inertial(pos, i):
+        return (f'<inertial pos="{pos}" mass="{max(m[i], tiny):.9g}" '
+                f'diaginertia="{max(I[i], tiny):.9g} {max(I[i], tiny):.9g} {max(I[i], tiny):.9g}"/>')
+
+    return f"""<mujoco model="rrr_arm">
+  <compiler angle="radian" inertiafromgeom="false"/>
+  <option timestep="{timestep_s}" gravity="0 {-params.gravity_m_s2:.9g} 0" integrator="RK4">
+    <flag contact="disable"/>
+  </option>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <worldbody>
+    <light pos="1 3 1" dir="-0.3 -1 -0.3"/>
+    <camera name="side" pos="2.2 1.2 2.2" xyaxes="0.707 0 -0.707 -0.25 0.935 -0.25"/>
+    <body name="link1" pos="0 0 0">
+      <joint name="q1" type="hinge" axis="0 1 0"/>
+      {inertial(f"0 {Lc[0]:.9g} 0", 0)}
+      <geom type="capsule" fromto="0 0 0 0 {L[0]:.9g} 0" size="0.03" contype="0" conaffinity="0" rgba="{col}"/>
+      <body name="link2" pos="0 {L[0]:.9g} 0">
+        <joint name="q2" type="hinge" axis="0 0 1"/>
+        {inertial(f"{Lc[1]:.9g} 0 0", 1)}
+        <geom type="capsule" fromto="0 0 0 {L[1]:.9g} 0 0" size="0.025" contype="0" conaffinity="0" rgba="{col}"/>
+        <body name="link3" pos="{L[1]:.9g} 0 0">
+          <joint name="q3" type="hinge" axis="0 0 1"/>
+          {inertial(f"{Lc[2]:.9g} 0 0", 2)}
+          <geom type="capsule" fromto="0 0 0 {L[2]:.9g} 0 0" size="0.02" contype="0" conaffinity="0" rgba="{col}"/>
+          <site name="ee" pos="{L[2]:.9g} 0 0" size="0.03" rgba="1 0 0 1"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="m1" joint="q1" ctrllimited="true" ctrlrange="{-lim} {lim}"/>
+    <motor name="m2" joint="q2" ctrllimited="true" ctrlrange="{-lim} {lim}"/>
+    <motor name="m3" joint="q3" ctrllimited="true" ctrlrange="{-lim} {lim}"/>
+  </actuator>
+</mujoco>
+"""
