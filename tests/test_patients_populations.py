@@ -1,0 +1,167 @@
+"""Populations, parameter validation and make_patient (configs/patients/*.yaml)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_patients_support import Circle, PointMass
+
+from rehab_envs.patients import (PUBLISHED, ImpairedPatient, PatientParams, Population,
+                                 available_populations, make_patient)
+from rehab_envs.patients import layout as L
+from rehab_envs.patients import population as popmod
+from rehab_envs.patients.params import FIELDS, param_table
+
+REQUIRED = ("healthy", "mild", "moderate", "severe", "spastic", "tremor", "fatiguing", "mixed")
+
+
+def test_required_populations_exist():
+    assert set(REQUIRED) <= set(available_populations())
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_every_sampled_parameter_in_range(name):
+    pop = make_patient(name)
+    assert isinstance(pop, Population)
+    supports = {k: d.support() for k, d in pop.dists.items()}
+    for seed in range(300):
+        p = pop.sample_params(np.random.default_rng(seed))
+        for k, v in p.as_dict().items():
+            lo, hi = FIELDS[k].metadata["range"]
+            assert lo <= v <= hi, (name, k, v)
+            if k in supports and not pop.mixture:
+                assert supports[k][0] <= v <= supports[k][1], (name, k, v)
+
+
+def test_populations_are_ordered_by_severity():
+    """Mean strength falls healthy > mild > moderate > severe (what the names promise)."""
+    means = []
+    for name in ("healthy", "mild", "moderate", "severe"):
+        pop = make_patient(name)
+        means.append(np.mean([pop.sample_params(np.random.default_rng(s)).strength
+                              for s in range(200)]))
+    assert all(a > b for a, b in zip(means, means[1:])), means
+
+
+def test_mixture_draws_every_component():
+    pop = make_patient("mixed")
+    names = set(pop.mixture)
+    # tremor patients are the only ones with tremor; spastic have gain >= 0.01 etc.
+    trem = [pop.sample_params(np.random.default_rng(s)).tremor_amplitude_frac > 0
+            for s in range(400)]
+    frac = np.mean(trem)
+    w = {k: v[0] for k, v in pop.mixture.items()}
+    expect = w["tremor"] / sum(w.values())
+    assert "tremor" in names and abs(frac - expect) < 0.05, (frac, expect)
+
+
+def test_same_seed_same_patient_different_seed_different():
+    pop = make_patient("moderate")
+    plant, task = PointMass(2), Circle(2)
+    a = pop.reset(np.random.default_rng(123), plant, task)
+    b = pop.reset(np.random.default_rng(123), plant, task)
+    c = pop.reset(np.random.default_rng(124), plant, task)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
+    assert not np.array_equal(a[0], c[0])
+    assert a[2]["patient"] == "moderate" and 0.3 <= a[2]["strength"] <= 0.6
+
+
+def test_info_holds_every_parameter_and_arrays_have_layout_size():
+    pat_p, mem, info = make_patient("severe").reset(np.random.default_rng(0), PointMass(3),
+                                                    Circle(3))
+    assert set(FIELDS) <= set(info)
+    assert pat_p.shape == (L.pat_size(3),) and pat_p.dtype == np.float64
+    assert mem.shape == (L.mem_size(3, int(pat_p[L.S.buf_len])),)
+    assert len(info["capacity"]) == 3
+
+
+def test_dict_patient_defaults_and_override():
+    p = make_patient({"strength": 0.5})
+    assert isinstance(p, ImpairedPatient) and p.params.strength == 0.5
+    assert p.params.delay_s == FIELDS["delay_s"].default
+    over = make_patient({"population": "severe", "strength": 0.02})
+    for s in range(20):
+        q = over.sample_params(np.random.default_rng(s))
+        assert q.strength == 0.02 and 0.15 <= q.delay_s <= 0.4
+    dist = make_patient({"strength": {"uniform": [0.1, 0.2]}})
+    assert 0.1 <= dist.sample_params(np.random.default_rng(0)).strength <= 0.2
+    assert isinstance(make_patient(PatientParams(strength=0.3)), ImpairedPatient)
+    same = make_patient("moderate")
+    assert make_patient(same) is same
+
+
+def test_published_profiles_still_work():
+    assert {"peng", "zhang", "none"} <= set(PUBLISHED)
+    p, _, info = make_patient("peng").reset(np.random.default_rng(0), PointMass(2), Circle(2))
+    assert np.allclose(p, [5.0, 8.0]) and info["profile"] == "peng"
+    p, _, _ = make_patient("zhang").reset(np.random.default_rng(0), PointMass(3), Circle(3))
+    assert np.allclose(p, 0.08 * np.array([10.0, 10.0, 10.0]))
+    with pytest.raises(ValueError, match="m = 2"):
+        make_patient("zhang").reset(np.random.default_rng(0), PointMass(2), Circle(2))
+
+
+@pytest.mark.parametrize("spec, match", [
+    ("nonexistent", r"unknown patient 'nonexistent'.*populations \[.*moderate"),
+    ({"strenght": 0.5}, r"unknown patient parameter\(s\) \['strenght'\].*allowed.*strength"),
+    ({"strength": 1.7}, r"strength must be in \[0.0, 1.0\].*got 1.7"),
+    ({"delay_s": -0.1}, r"delay_s must be in \[0.0, 0.4\]"),
+    ({"strength": "high"}, r"strength must be a number"),
+    ({"population": "nope"}, r"unknown patient 'nope'"),
+    ({"strength": {"uniform": [0.5, 1.5]}}, r"outside the allowed \[0.0, 1.0\]"),
+    ({"strength": {"gamma": [1, 2]}}, r"must be a number or one of"),
+    ({"tremor_freq_hz": {"normal": {"mean": 6, "std": 0}}}, r"std > 0"),
+    (42, r"patient must be a name, a dict"),
+])
+def test_invalid_specs_raise_clear_errors(spec, match):
+    with pytest.raises(ValueError, match=match):
+        make_patient(spec)
+
+
+def test_yaml_validation_errors_name_the_file(tmp_path):
+    bad = {
+        "topkey.yaml": ("descripton: x\nparams: {}\n", r"topkey.yaml: unknown key\(s\) \['descripton'\]"),
+        "range.yaml": ("params:\n  tremor_freq_hz: {uniform: [2, 6]}\n", r"range.yaml.*tremor_freq_hz.*outside the allowed \[4.0, 12.0\]"),
+        "param.yaml": ("params:\n  strong: 0.5\n", r"param.yaml: unknown patient parameter 'strong'"),
+        "mix.yaml": ("mixture: {mild: 1, martian: 1}\n", r"unknown patient population 'martian'"),
+        "notyaml.yaml": ("params: [\n", r"notyaml.yaml: not valid YAML"),
+    }
+    for fname, (text, match) in bad.items():
+        f = tmp_path / fname
+        f.write_text(text)
+        with pytest.raises(ValueError, match=match):
+            make_patient(str(f))
+
+
+def test_circular_mixture_is_an_error(tmp_path, monkeypatch):
+    (tmp_path / "a.yaml").write_text("mixture: {b: 1}\n")
+    (tmp_path / "b.yaml").write_text("mixture: {a: 1}\n")
+    monkeypatch.setattr(popmod, "POPULATION_DIR", tmp_path)
+    with pytest.raises(ValueError, match="circular"):
+        make_patient("a")
+
+
+def test_new_population_by_dropping_a_yaml_file(tmp_path, monkeypatch):
+    (tmp_path / "weak_shaky.yaml").write_text(
+        "description: test\nparams:\n  strength: {uniform: [0.1, 0.2]}\n"
+        "  tremor_amplitude_frac: 0.05\n")
+    monkeypatch.setattr(popmod, "POPULATION_DIR", tmp_path)
+    assert "weak_shaky" in available_populations()
+    pop = make_patient("weak_shaky")
+    q = pop.sample_params(np.random.default_rng(1))
+    assert 0.1 <= q.strength <= 0.2 and q.tremor_amplitude_frac == 0.05
+    assert pop.varying() == ["strength"]
+
+
+def test_unsupported_plant_is_an_error():
+    pat = make_patient({"strength": 0.5})
+    with pytest.raises(ValueError, match="supports 1..4"):
+        pat.reset(np.random.default_rng(0), PointMass(5), Circle(5))
+    with pytest.raises(ValueError, match="coord_unit 'mm' not supported"):
+        pat.reset(np.random.default_rng(0), PointMass(2, unit="mm"), Circle(2))
+
+
+def test_layout_and_docs_generated_from_one_list():
+    names = [f[0] for f in L.PAT_SCALARS] + [f[0] for f in L.PAT_VECTORS]
+    assert len(set(names)) == len(names)
+    assert list(L.S) == list(range(L.N_PS)) and list(L.V) == list(range(L.N_PV))
+    assert "slack_error_full" in L.describe() and "| strength |" in param_table()
+    assert L.N_NOISE >= 3 * L.MAX_DIM + 1 and len(L.DIAG_NAMES) == L.N_DIAG
