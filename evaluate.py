@@ -208,17 +208,21 @@ def evaluate_run(run_dir: Path, out_dir: Path, episodes: int | None, which: str 
         print(f"  {label:12s} {pol.name}: mean return "
               f"{np.mean([e.values['episode_return'] for e in eps]):.4g}")
     t_eval = time.perf_counter() - t0 - t_search
-    env.close()
 
     out_dir.mkdir(parents=True, exist_ok=True)
     write_csv(out_dir / "results.csv", rows)
     names = {label: pol.name for label, pol in policies}
-    figs = make_plots(out_dir, rows, traces, names, cfg)
+    plant = getattr(env.unwrapped, "plant", None)
+    coords = (tuple(getattr(plant, "coord_names", ("coordinate 1", "coordinate 2"))),
+              str(getattr(plant, "coord_unit", "")))
+    figs = make_plots(out_dir, rows, traces, names, cfg, coords)
     extra = population_figures(out_dir, rows)
+    paper = policies[1][1]
     report = build_report(cfg, run_dir, model_path, rows, names, search_table, best_const,
-                          eval_seeds, train_seeds, cohort_source(), figs, extra,
-                          dict(search_s=t_search, eval_s=t_eval))
+                          paper.physical, eval_seeds, train_seeds, cohort_source(), figs,
+                          extra, dict(search_s=t_search, eval_s=t_eval))
     atomic_write_text(out_dir / "report.md", report)
+    env.close()
     print(f"wrote {out_dir / 'results.csv'}, {out_dir / 'report.md'} and {len(figs)} figures "
           f"(search {t_search:.1f} s, evaluation {t_eval:.1f} s)")
     return 0
@@ -233,10 +237,12 @@ def _short(label: str, names: dict) -> str:
     return n
 
 
-def make_plots(out_dir: Path, rows, traces, names, cfg) -> list[str]:
+def make_plots(out_dir: Path, rows, traces, names, cfg, coords) -> list[str]:
     import matplotlib.pyplot as plt
 
     labels = list(names)
+    cnames, unit = coords
+    cnames = tuple(cnames) + ("coordinate 1", "coordinate 2")[len(cnames):]
     written = []
     # desired vs actual path of the first held-out patient, one panel per policy
     n = len(labels)
@@ -251,19 +257,19 @@ def make_plots(out_dir: Path, rows, traces, names, cfg) -> list[str]:
             ax.plot(xd[:, 0], xd[:, 1], "k--", lw=1, label="desired")
             ax.plot(x[:, 0], x[:, 1], "C0", lw=1, label="actual")
             ax.set_aspect("equal", adjustable="datalim")
-            ax.set_xlabel("coordinate 1")
-            ax.set_ylabel("coordinate 2")
+            ax.set_xlabel(f"{cnames[0]} ({unit})")
+            ax.set_ylabel(f"{cnames[1]} ({unit})")
         elif x.ndim == 2 and x.shape[1] == 1:
             t = np.array(tr["t_s"])
             ax.plot(t, xd[:, 0], "k--", lw=1, label="desired")
             ax.plot(t, x[:, 0], "C0", lw=1, label="actual")
             ax.set_xlabel("t (s)")
+            ax.set_ylabel(f"{cnames[0]} ({unit})")
         ax.set_title(_short(label, names), fontsize=8)
         ax.legend(fontsize=6)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
-    unit = "m" if cfg.env.id.startswith(("FiveBar", "UHP", "RRR")) else "rad"
-    fig.suptitle(f"{cfg.env.id}: desired vs actual path, first held-out patient ({unit})",
+    fig.suptitle(f"{cfg.env.id}: desired (dashed) vs actual path, first held-out patient",
                  fontsize=9)
     fig.tight_layout()
     save_figure(fig, out_dir / "paths.png")
@@ -278,11 +284,13 @@ def make_plots(out_dir: Path, rows, traces, names, cfg) -> list[str]:
             continue
         ekey = ekey or tr.get("error_key")
         t = np.array(tr["t_s"])
-        a1.plot(t, tr["error"], color=f"C{i % 10}", lw=1, label=_short(label, names))
+        err = np.maximum(np.asarray(tr["error"], float), 1e-7)  # log axis: the start dominates
+        a1.plot(t, err, color=f"C{i % 10}", lw=1, label=_short(label, names))
         assist = np.array(tr["assist"])
         if assist.ndim == 2:
             a2.plot(t, assist[:, 0], color=f"C{i % 10}", lw=1)
-    a1.set_ylabel(ekey or "error")
+    a1.set_yscale("log")
+    a1.set_ylabel(f"{ekey or 'error'} (log)")
     a1.legend(fontsize=6, ncol=2)
     a2.set_ylabel("assistance (first parameter, physical)")
     a2.set_xlabel("t (s)")
@@ -343,6 +351,11 @@ def population_figures(out_dir: Path, rows) -> list[str]:
     return lines
 
 
+def _num(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
+        and np.isfinite(v)
+
+
 def _fmt(m, h) -> str:
     if not np.isfinite(m):
         return "—"
@@ -351,8 +364,8 @@ def _fmt(m, h) -> str:
     return f"{m:.4g} ± {h:.2g}"
 
 
-def build_report(cfg, run_dir, model_path, rows, names, search_table, best_const, eval_seeds,
-                 train_seeds, seed_source, figs, extra, times) -> str:
+def build_report(cfg, run_dir, model_path, rows, names, search_table, best_const, paper_physical,
+                 eval_seeds, train_seeds, seed_source, figs, extra, times) -> str:
     labels = list(names)
     metrics = metric_columns(rows)
     by = {lb: [r for r in rows if r["policy"] == lb] for lb in labels}
@@ -375,32 +388,32 @@ def build_report(cfg, run_dir, model_path, rows, names, search_table, best_const
     L += ["", "`episode_return` is the env's reward summed over the episode (what the policy "
           "maximises); `reward_<term>` are its named terms; the other columns are the env's "
           "episode metrics (units in the names).", ""]
-    # paired comparison on the return
+    # paired comparison: return (win rate), then every metric (paired differences)
     L += ["## Learned policy vs each baseline, paired on the same patients", "",
           "Win rate: fraction of patients on which the learned policy's return is higher "
-          "(ties count ½). Δ = learned − baseline, mean ± 95 % CI of the paired differences.", "",
-          "| baseline | win rate (return) | Δ return | " +
-          " | ".join(f"Δ {m}" for m in metrics if m not in ("episode_return", "episode_steps")
-                     and not m.startswith("reward_")) + " |"]
-    shown = [m for m in metrics if m not in ("episode_return", "episode_steps")
-             and not m.startswith("reward_")]
-    L.append("|---|---|---|" + "---|" * len(shown))
-    mine = by["learned"]
-    verdict_rows = {}
+          "(ties count ½). Δ = learned − baseline: mean ± 95 % CI of the paired differences.",
+          "", "| baseline | win rate (return) | Δ return |", "|---|---|---|"]
+    mine = {r["patient_seed"]: r for r in by["learned"]}
+    verdict_rows, deltas = {}, {}
     for lb in labels[1:]:
-        other = by[lb]
-        pairs = [(a, b) for a in mine for b in other if a["patient_seed"] == b["patient_seed"]]
+        pairs = [(mine[b["patient_seed"]], b) for b in by[lb] if b["patient_seed"] in mine]
         ra = [a["episode_return"] for a, _ in pairs]
         rb = [b["episode_return"] for _, b in pairs]
         wr = win_rate(ra, rb)
         dm, dh, _ = mean_ci(np.subtract(ra, rb))
-        verdict_rows[lb] = (wr, dm, dh)
-        cells = []
-        for m in shown:
-            d = [a.get(m, np.nan) - b.get(m, np.nan) for a, b in pairs
-                 if isinstance(a.get(m), (int, float)) and isinstance(b.get(m), (int, float))]
-            cells.append(_fmt(*mean_ci(d)[:2]))
-        L.append(f"| {lb} | {wr:.2f} | {_fmt(dm, dh)} | " + " | ".join(cells) + " |")
+        terms = {m: deltas_term(pairs, m) for m in metrics if m.startswith("reward_")}
+        verdict_rows[lb] = (wr, dm, dh, terms)
+        L.append(f"| {lb} | {wr:.2f} | {_fmt(dm, dh)} |")
+        for m in metrics:
+            d = [a[m] - b[m] for a, b in pairs
+                 if _num(a.get(m)) and _num(b.get(m))]
+            deltas[(m, lb)] = mean_ci(d)[:2]
+    L += ["", "Paired differences of every metric (learned − baseline):", "",
+          "| metric | " + " | ".join(labels[1:]) + " |", "|---|" + "---|" * (len(labels) - 1)]
+    for m in metrics:
+        if m == "episode_return":
+            continue
+        L.append(f"| {m} | " + " | ".join(_fmt(*deltas[(m, lb)]) for lb in labels[1:]) + " |")
     L += ["", "## Best-constant search on training patients", "",
           "| setting | mean return (training patients) |", "|---|---|"]
     for alpha, score in search_table:
@@ -408,33 +421,46 @@ def build_report(cfg, run_dir, model_path, rows, names, search_table, best_const
     L += ["", f"Chosen: {best_const.name} (α is the fraction of each assistance parameter's "
           f"range, all moved together).", ""]
     L += ["## Verdict", ""]
-    L += [verdict(verdict_rows, names)]
+    same = bool(np.allclose(best_const.physical, paper_physical))
+    L += [verdict(verdict_rows, names, same)]
     L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figs]
     L += ["", "## Patient population", ""] + extra + [""]
     return "\n".join(L)
 
 
-def verdict(verdict_rows: dict, names: dict) -> str:
-    """One honest paragraph from the paired return differences."""
+def deltas_term(pairs, m) -> float:
+    d = [a[m] - b[m] for a, b in pairs if _num(a.get(m)) and _num(b.get(m))]
+    return float(np.mean(d)) if d else math.nan
+
+
+def verdict(verdict_rows: dict, names: dict, same: bool = False) -> str:
+    """One honest paragraph from the paired return differences (``same``: the best constant
+    is the paper's setting, so it is reported once)."""
     out = []
-    for lb in ("best_const", "paper"):
+    for lb in (("best_const",) if same else ("best_const", "paper")):
         if lb not in verdict_rows:
             continue
-        wr, dm, dh = verdict_rows[lb]
-        who = names[lb]
+        wr, dm, dh, terms = verdict_rows[lb]
+        who = names[lb] + (" = the paper's setting" if same else "")
+        finite = {k: v for k, v in terms.items() if np.isfinite(v)}
+        if finite and np.isfinite(dm) and dm != 0:
+            k = max(finite, key=lambda t: abs(finite[t]))
+            why = f" (largest part: {k}, Δ = {finite[k]:.3g})"
+        else:
+            why = ""
         if not np.isfinite(dh):
             out.append(f"Against {who}: too few patients for an interval (Δ return {dm:.4g}).")
         elif dm - dh > 0:
             out.append(f"The learned policy earns a higher return than {who} "
-                       f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}): the difference is "
-                       f"significant at 95 %.")
+                       f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}){why}: the difference "
+                       f"is significant at 95 %.")
         elif dm + dh < 0:
             out.append(f"The learned policy earns a LOWER return than {who} "
-                       f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}): it does not beat this "
-                       f"baseline.")
+                       f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}){why}: it does not beat "
+                       f"this baseline.")
         else:
             out.append(f"Against {who} the learned policy is not distinguishable at 95 % "
-                       f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}).")
+                       f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}){why}.")
     out.append("Return is the training objective (the env's weighted reward terms); whether "
                "a higher return is clinically better depends on those weights — read the "
                "per-metric differences above before drawing conclusions.")

@@ -154,7 +154,7 @@ def run_episode(env, policy, patient_seed: int, record: bool = False,
             terms[k] = terms.get(k, 0.0) + float(v)
         if record:
             m = info.get("metrics") or {}
-            trace["t_s"].append(steps * period)
+            trace["t_s"].append(float(m.get("t_s", steps * period)))
             trace["x"].append(np.asarray(m.get("x", np.nan), float).reshape(-1))
             trace["x_des"].append(np.asarray(m.get("x_des", np.nan), float).reshape(-1))
             trace["assist"].append(np.asarray(m.get("assist", np.nan), float).reshape(-1))
@@ -183,8 +183,8 @@ def evaluate_policy_on(env, policy, seeds, record_first: bool = False) -> list[E
 def search_best_constant(env, train_seeds, n_points: int, progress=None):
     """Best constant setting by mean return on the training patients ``train_seeds``.
 
-    A grid of ``n_points`` values of ``alpha`` in [0, 1], then ``n_points`` more on
-    [best - h, best + h] (h = the grid spacing). Returns ``(policy, table)`` with ``table``
+    A grid of ``n_points`` values of ``alpha`` in [0, 1], then 5 on [best - h, best + h]
+    (h = the grid spacing; at most 2 new points, halving the spacing). Returns ``(policy, table)`` with ``table``
     a list of ``(alpha, mean_return)`` sorted by alpha.
     """
     if n_points < 2:
@@ -209,7 +209,7 @@ def search_best_constant(env, train_seeds, n_points: int, progress=None):
         score(a)
     best = max(scores, key=scores.get)
     h = 1.0 / (n_points - 1)
-    for a in np.linspace(max(best - h, 0.0), min(best + h, 1.0), n_points):
+    for a in np.linspace(best - h, best + h, 5):
         score(a)
     best = max(scores, key=scores.get)
     pol = constant_fraction(env, best)

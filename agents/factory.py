@@ -6,10 +6,11 @@ little more than the Python around it; subprocess workers would add pickling and
 step that costs more than the step itself, and this machine has two cores anyway. All
 envs therefore run in the training process, one after the other.
 
-Patients: every reset of a training env draws its ``patient_seed`` from the *training
-cohort* (``cohort_seeds("train", n)``), the periodic evaluation uses the *validation*
-cohort, and ``evaluate.py`` the *eval* cohort; the three are disjoint, so the reported
-results are on patients the policy (and its model selection) never saw.
+Patients: every reset of a training env draws its ``patient_seed`` from the first
+``train.train_patients`` seeds of the *training* cohort (``cohort_seeds("train", n)``), the
+periodic evaluation uses the *validation* cohort (``"val"``), and ``evaluate.py`` the
+*eval* cohort; the three are disjoint by construction, so the reported results are on
+patients neither the policy nor its model selection ever saw.
 """
 from __future__ import annotations
 
@@ -25,39 +26,22 @@ import numpy as np
 from rehab_envs.config import Config
 
 ALGOS = ("ppo", "sac", "td3")
-# Fallback cohort bases until rehab_envs.patients.cohorts exists: training patients take
-# seeds below 2**31, evaluation ones 2**31 + i, validation ones 2**31 + 2**30 + i.
-_FALLBACK_BASE = {"train": 0, "eval": 2**31, "val": 2**31 + 2**30}
 
 
 def patient_seeds(split: str, n: int) -> list[int]:
-    """The first ``n`` patient seeds of cohort ``split`` ("train", "val" or "eval").
+    """The first ``n`` patient seeds of cohort ``split`` ("train", "val", "eval", "test").
 
-    Uses :func:`rehab_envs.patients.cohorts.cohort_seeds` when that module exists; otherwise
-    (and this is reported by :func:`cohort_source`) the documented fallback ranges above.
+    :func:`rehab_envs.patients.cohorts.cohort_seeds` splits the seed space by construction:
+    training patients below 2**31, the held-out cohorts above, disjoint.
     """
-    if split not in _FALLBACK_BASE:
-        raise ValueError(f"unknown patient cohort {split!r}; allowed: {sorted(_FALLBACK_BASE)}")
-    fn = _cohort_fn()
-    if fn is not None:
-        return [int(s) for s in fn(split, n)]
-    return [_FALLBACK_BASE[split] + i for i in range(n)]
+    from rehab_envs.patients.cohorts import cohort_seeds
 
-
-def _cohort_fn():
-    try:
-        from rehab_envs.patients.cohorts import cohort_seeds
-    except ImportError:
-        return None
-    return cohort_seeds
+    return [int(s) for s in cohort_seeds(split, n)]
 
 
 def cohort_source() -> str:
     """Where the patient seeds come from (goes into reports)."""
-    if _cohort_fn() is not None:
-        return "rehab_envs.patients.cohorts.cohort_seeds"
-    return ("fallback ranges in agents/factory.py (train: i, val: 2**31 + 2**30 + i, "
-            "eval: 2**31 + i) - rehab_envs.patients.cohorts not available")
+    return "rehab_envs.patients.cohorts.cohort_seeds"
 
 
 # ------------------------------------------------------------------------------- envs

@@ -241,3 +241,114 @@ def test_bad_input_in_process(toy, tmp_path, capsys):
     assert evaluate.main(["--run", str(run)]) == 2
     err = capsys.readouterr().err
     assert "no trained model found (looked for best_model.zip, final_model.zip)" in err
+
+
+# ------------------------------------------------------------------ the real scripts (subprocess)
+def _run(*args, timeout=900):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def _real_env_available() -> bool:
+    try:
+        import rehab_envs  # noqa: F401
+        from rehab_envs.envs import assist_env  # noqa: F401
+    except Exception:
+        return False
+    return "rehab_envs/FiveBarCT-v0" in gym.registry
+
+
+needs_env = pytest.mark.skipif(not _real_env_available(),
+                               reason="rehab_envs/FiveBarCT-v0 not importable")
+
+
+def _smoke_config(tmp_path) -> Path:
+    """Real env, tiny budget: 320 timesteps = 2 episodes of 160 steps, evaluations of 2."""
+    data = {"train": dict(timesteps=320, n_envs=2, checkpoint_freq=160, eval_freq=160,
+                          eval_episodes=2, train_patients=8, progress_bar=True),
+            "ppo": dict(n_steps=80, batch_size=80, n_epochs=2, net_arch=[16]),
+            "evaluate": dict(episodes=2, sweep_points=2, search_points=2, search_patients=1)}
+    p = tmp_path / "smoke.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+@needs_env
+@pytest.mark.slow
+def test_cli_train_interrupt_resume_evaluate(tmp_path):
+    """The real scripts end to end: train, lose the final model, resume, evaluate."""
+    run = tmp_path / "run"
+    r = _run("train.py", "--config", str(_smoke_config(tmp_path)), "--out", str(run))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert factory.list_checkpoints(run) == [160, 320]
+    cfg_saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg_saved["train"]["timesteps"] == 320 and cfg_saved["env"]["id"] == "FiveBarCT-v0"
+    assert "train.py" in (run / "command.txt").read_text()
+    # simulate an interruption after the first checkpoint: drop the later files
+    (run / "final_model.zip").unlink()
+    for f in factory.checkpoint_files(run, 320).values():
+        f.unlink(missing_ok=True)
+    r = _run("train.py", "--resume", str(run))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "ckpt_160_steps.zip (160 timesteps)" in r.stdout and "160 -> 320 timesteps" in r.stdout
+    assert json.loads((run / "train_summary.json").read_text())["timesteps"] == 320
+    assert factory.load_model("ppo", run / "final_model.zip").num_timesteps == 320
+
+    out = tmp_path / "eval"
+    r = _run("evaluate.py", "--run", str(run), "--episodes", "2", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert {r_["policy"] for r_ in rows} == {"learned", "paper", "const0", "best_const"}
+    cols = set(rows[0])
+    assert {"rms_error_m", "patient_work_j", "robot_work_j", "episode_return",
+            "reward_tracking", "patient_strength"} <= cols, sorted(cols)
+    seeds = {p: [r_["patient_seed"] for r_ in rows if r_["policy"] == p] for p in
+             {r_["policy"] for r_ in rows}}
+    assert len({tuple(v) for v in seeds.values()}) == 1  # every policy on the same patients
+    paper = [r_ for r_ in rows if r_["policy"] == "paper"]
+    assert all(float(r_["mean_gain"]) == pytest.approx(1.0) for r_ in paper)
+    rep = (out / "report.md").read_text()
+    assert "## Verdict" in rep and "paper gain=1" in rep
+    for png in ("paths.png", "error_assist.png", "metric_bars.png"):
+        assert (out / png).stat().st_size > 5000
+
+
+def _bad(tmp_path, data) -> Path:
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+@pytest.mark.parametrize("args,message", [
+    (lambda t: ["train.py", "--config", str(_bad(t, {"ppo": {"learning_rate": -1}}))],
+     "bad.yaml: ppo.learning_rate must be > 0 and <= 1, got -1"),
+    (lambda t: ["train.py", "--config", str(_bad(t, {"train": {"n_env": 2}}))],
+     "bad.yaml: unknown key train.n_env; allowed keys in train:"),
+    (lambda t: ["train.py", "--config", str(t / "nope.yaml")], "nope.yaml: config file not found"),
+    (lambda t: ["train.py", "--timesteps", "0"], "command line: train.timesteps must be >= 1, got 0"),
+    (lambda t: ["train.py", "--resume", str(t / "missing")], "missing: no such run directory"),
+    (lambda t: ["evaluate.py", "--run", str(t / "missing")], "missing: no such run directory"),
+    (lambda t: ["evaluate.py", "--run", str(t)], "no config.yaml in it"),
+    (lambda t: ["evaluate.py", "--reproduce", "smith", "--out", str(t)],
+     "unknown paper; allowed: ['chen', 'mancisidor', 'peng', 'zhang']"),
+], ids=["range", "unknown-key", "missing-config", "cli-range", "resume-missing",
+        "eval-missing", "eval-not-a-run", "unknown-paper"])
+def test_cli_bad_input_exits_2_with_message(tmp_path, args, message):
+    r = _run(*args(tmp_path), timeout=120)
+    assert r.returncode == 2, (r.returncode, r.stdout[-500:], r.stderr[-2000:])
+    assert message in r.stderr, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+
+
+@needs_env
+def test_cli_evaluate_run_without_model(tmp_path):
+    """A run directory with a config but no model: says which files it looked for."""
+    run = tmp_path / "run"
+    run.mkdir()
+    from rehab_envs.config import Config, dump_config
+
+    (run / "config.yaml").write_text(dump_config(Config()))
+    r = _run("evaluate.py", "--run", str(run), timeout=180)
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "no trained model found (looked for best_model.zip, final_model.zip)" in r.stderr
