@@ -45,6 +45,7 @@ from rehab_envs.metrics import EpisodeAccumulator
 from rehab_envs.patients import make_patient
 
 BACKENDS = ("analytic", "mujoco")
+OBS_LIMIT = 1e4
 
 
 @dataclass(frozen=True)
@@ -94,7 +95,14 @@ class AssistEnv(gym.Env):
                  reward_weights: dict | None = None, error_tolerance: float | None = None,
                  plant_kwargs: dict | None = None, controller_kwargs: dict | None = None,
                  task_kwargs: dict | None = None, model_variant: dict | None = None,
-                 render_mode: str | None = None, render_size: tuple[int, int] = (480, 480)):
+                 render_mode: str | None = None, render_size: tuple[int, int] = (480, 480),
+                 **unknown):
+        if unknown:
+            import inspect
+            allowed = [p for p in inspect.signature(AssistEnv.__init__).parameters
+                       if p not in ("self", "unknown")]
+            raise ValueError(f"AssistEnv: unknown keyword argument {sorted(unknown)[0]!r}; "
+                             f"allowed: {allowed}")
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -150,7 +158,8 @@ class AssistEnv(gym.Env):
 
         self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), dtype=np.float32)
         n_obs = sum(size for _, size, _ in self.observation_fields())
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
+        # finite guard bounds: observations are clipped to ±OBS_LIMIT (never reached in practice)
+        self.observation_space = gym.spaces.Box(-OBS_LIMIT, OBS_LIMIT, (n_obs,), dtype=np.float32)
         self._mj = None
         self._renderer = None
         self._s = None
@@ -341,7 +350,7 @@ class AssistEnv(gym.Env):
                               [np.sin(ph), np.cos(ph), self._t / self.task.duration_s,
                                self._last["rms_error"], self._last["patient_power"],
                                self._last["robot_power"]]])
-        obs = np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6)
+        obs = np.clip(np.nan_to_num(obs, nan=0.0), -OBS_LIMIT, OBS_LIMIT)
         return obs.astype(np.float32)
 
     # -- rendering ------------------------------------------------------------------------

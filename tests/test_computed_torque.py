@@ -1,0 +1,79 @@
+"""PD computed-torque control (seed 000 eqs 18-22): the error obeys ë = −g K_p e − g K_d ė."""
+import numpy as np
+import pytest
+
+from rehab_envs.controllers.computed_torque import ComputedTorque, ct_control
+from rehab_envs.envs.assist_env import AssistEnv
+
+
+def closed_form_error(e0, ed0, kp, kd, t):
+    """Solution of ë + kd ė + kp e = 0 (distinct real roots for the paper's gains)."""
+    r1, r2 = np.roots([1.0, kd, kp])
+    A = np.array([[1.0, 1.0], [r1, r2]])
+    c = np.linalg.solve(A, np.vstack([e0, ed0]))
+    return np.outer(np.exp(r1 * t), c[0]) + np.outer(np.exp(r2 * t), c[1])
+
+
+def zoh_error(e0, ed0, kp, kd, dt, n):
+    """Error under a zero-order hold: ë = −kp e_k − kd ė_k held over each step of dt."""
+    e, ed, out = np.array(e0, float), np.array(ed0, float), []
+    for _ in range(n):
+        a = -kp * e - kd * ed
+        e, ed = e + dt * ed + 0.5 * dt * dt * a, ed + dt * a
+        out.append(e.copy())
+    return np.array(out)
+
+
+def ct_transient(gain, dt_s, n_actions):
+    """Errors at the action instants from rest at the circle's centre (e0 = R)."""
+    env = AssistEnv(plant="five_bar", controller="ct", task="peng_circle", patient="none",
+                    plant_kwargs={"motor_torque_limit_nm": 1e6}, dt_s=dt_s)
+    env.reset(seed=0)
+    task_p = env.task.param_array()
+    e0 = env.task.desired(0.0, task_p)[:2] - env.task.start()[0]
+    ed0 = env.task.desired(0.0, task_p)[2:4]
+    ts, errs = [], []
+    for _ in range(n_actions):
+        _, _, _, _, info = env.step(env.physical_to_action([gain]))
+        ts.append(info["metrics"]["t_s"])
+        errs.append(np.subtract(info["metrics"]["x_des"], info["metrics"]["x"]))
+    return e0, ed0, np.array(ts), np.array(errs), env.n_substeps
+
+
+@pytest.mark.parametrize("gain", [1.0, 0.4])
+def test_error_dynamics_follow_eq19_under_the_1ms_hold(gain):
+    """No human force, exact model, no saturation: at the 1 ms control step the error is
+    the zero-order-hold discretisation of eq 19 (within 10 µm; the continuous-time solution
+    differs by ≈0.2 mm here because the fast pole, −147 s⁻¹, is sampled at only 1 kHz)."""
+    e0, ed0, ts, errs, n_sub = ct_transient(gain, 1e-3, 20)
+    assert np.abs(e0).max() > 0.1                      # a real 15 cm transient
+    zoh = zoh_error(e0, ed0, gain * 500.0, gain * 150.0, 1e-3, 20 * n_sub)[n_sub - 1::n_sub]
+    assert np.abs(errs - zoh).max() < 1e-5
+
+
+def test_error_dynamics_approach_continuous_eq19_at_fine_control_step():
+    e0, ed0, ts, errs, _ = ct_transient(1.0, 1e-4, 10)
+    cont = closed_form_error(e0, ed0, 500.0, 150.0, ts)
+    assert np.abs(errs - cont).max() < 3e-5
+
+
+def test_gain_zero_leaves_only_feedforward():
+    D, C, G = np.diag([2.0, 3.0]), np.array([[0.1, 0.2], [0.0, 0.3]]), np.zeros(2)
+    x, xd = np.array([0.0, 0.4]), np.array([0.1, -0.2])
+    des = np.array([0.1, 0.5, 0.0, 0.0, 1.0, -1.0])
+    cp = ComputedTorque().param_array(type("P", (), {"dim": 2})())
+    F, diag = ct_control(0.0, x, xd, D, C, G, np.zeros((2, 0)), des, np.zeros(2),
+                         np.array([0.0]), cp, np.zeros(0), 1e-3)
+    assert np.allclose(F, D @ des[4:] + C @ xd)
+    F1, _ = ct_control(0.0, x, xd, D, C, G, np.zeros((2, 0)), des, np.zeros(2),
+                       np.array([1.0]), cp, np.zeros(0), 1e-3)
+    e, ed = des[:2] - x, des[2:4] - xd
+    assert np.allclose(F1, D @ (des[4:] + 500 * e + 150 * ed) + C @ xd)
+    assert diag[0] == pytest.approx(np.linalg.norm(e))
+
+
+def test_bad_gains_are_rejected():
+    with pytest.raises(ValueError, match="kp"):
+        ComputedTorque(kp=-1.0)
+    with pytest.raises(ValueError, match="gain_range"):
+        ComputedTorque(gain_range=(1.0, 0.5))
