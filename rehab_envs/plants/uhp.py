@@ -462,20 +462,44 @@ def _elements(phi1, p):
 
 @njit(cache=True)
 def _ab(phi1, p):
-    """Diagonal mass matrix entries a(φ1), b(φ1) and gravity sums Σ m w, Σ m w'."""
-    rho, drho, psi, dpsi, Ib = _elements(phi1, p)
+    """Diagonal mass matrix entries a(φ1), b(φ1) and gravity sums Σ m w, Σ m w'.
+
+    Scalar re-statement of :func:`_elements` (no allocation: this runs 3x per ``deriv``).
+    """
+    phi2, phi3, dphi2, dphi3, Hy, Hw = fourbar(phi1, p)
+    l3, l4, l9, l10 = _L(p, 3), _L(p, 4), _L(p, 9), _L(p, 10)
+    d1 = p[_P_D1]
+    s1, c1 = math.sin(phi1), math.cos(phi1)
+    s2, c2, s3, c3 = math.sin(phi2), math.cos(phi2), math.sin(phi3), math.cos(phi3)
     a = 0.0
     b = 0.0
     mw = 0.0
     mdw = 0.0
     for k in range(5):
         m = p[_P_MASS + k]
-        w = rho[k, 1]
-        cp, sp = math.cos(psi[k]), math.sin(psi[k])
-        a += m * w * w + Ib[k, 1] * cp * cp + Ib[k, 2] * sp * sp
-        b += m * (drho[k, 0] ** 2 + drho[k, 1] ** 2) + Ib[k, 0] * dpsi[k] ** 2
+        I1, I2, I3 = p[_P_INER + 3 * k], p[_P_INER + 3 * k + 1], p[_P_INER + 3 * k + 2]
+        lc = p[_P_LCM + k]
+        if k < 3:
+            if k == 0:
+                c = -(l3 - lc)
+            elif k == 1:
+                c = l4 + d1 - lc
+            else:
+                c = l4 + d1 + lc
+            w, dy, dw = c * c1, -c * c1, -c * s1
+            cp, sp, dpsi, Iy, Iz = c1, s1, 1.0, I3, I2
+        elif k == 3:
+            w = Hw - lc * s3
+            dy = -l9 * c2 * dphi2 + lc * s3 * dphi3
+            dw = -l9 * s2 * dphi2 - lc * c3 * dphi3
+            cp, sp, dpsi, Iy, Iz = c3, s3, dphi3, I2, I3
+        else:
+            w, dy, dw = lc * c2, -lc * c2 * dphi2, -lc * s2 * dphi2
+            cp, sp, dpsi, Iy, Iz = c2, s2, dphi2, I3, I2
+        a += m * w * w + Iy * cp * cp + Iz * sp * sp
+        b += m * (dy * dy + dw * dw) + I1 * dpsi * dpsi
         mw += m * w
-        mdw += m * drho[k, 1]
+        mdw += m * dw
     return a, b, mw, mdw
 
 
@@ -511,25 +535,54 @@ def _panto(x, y, xd, yd, p):
 
 @njit(cache=True)
 def joint_space_model(s, p):
-    """M_q, C_q (2x2) and G_q (2) of the pantograph in q = (x_Tr, y_Tr)."""
+    """M_q, C_q (2x2) and G_q (2) of the pantograph in q = (x_Tr, y_Tr).
+
+    ``M_q = A⁻ᵀ M A⁻¹``, ``C_q = A⁻ᵀ (C − M A⁻¹ Ȧ) A⁻¹``, ``G_q = A⁻ᵀ G_θ`` with A = ∂q/∂θ.
+    """
     a, b, da, db, c0, c1, G0, G1, A, Ad, t0, t1, det = _panto(s[2], s[3], s[6], s[7], p)
-    Ai = (A[3] / det, -A[1] / det, -A[2] / det, A[0] / det)
-    Ai_m = np.empty((2, 2))
-    Ai_m[0, 0], Ai_m[0, 1], Ai_m[1, 0], Ai_m[1, 1] = Ai
-    Mth = np.zeros((2, 2))
-    Mth[0, 0], Mth[1, 1] = a, b
-    Cth = np.empty((2, 2))
-    Cth[0, 0], Cth[0, 1] = 0.5 * da * t1, 0.5 * da * t0
-    Cth[1, 0], Cth[1, 1] = -0.5 * da * t0, 0.5 * db * t1
-    Ad_m = np.empty((2, 2))
-    Ad_m[0, 0], Ad_m[0, 1], Ad_m[1, 0], Ad_m[1, 1] = Ad
-    AiT = Ai_m.T.copy()
-    Mq = AiT @ Mth @ Ai_m
-    Cq = AiT @ (Cth - Mth @ Ai_m @ Ad_m) @ Ai_m
-    Gth = np.empty(2)
-    Gth[0], Gth[1] = G0, G1
-    Gq = AiT @ Gth
+    i00, i01, i10, i11 = A[3] / det, -A[1] / det, -A[2] / det, A[0] / det   # A⁻¹
+    # E = C − M A⁻¹ Ȧ
+    h00 = i00 * Ad[0] + i01 * Ad[2]
+    h01 = i00 * Ad[1] + i01 * Ad[3]
+    h10 = i10 * Ad[0] + i11 * Ad[2]
+    h11 = i10 * Ad[1] + i11 * Ad[3]
+    e00 = 0.5 * da * t1 - a * h00
+    e01 = 0.5 * da * t0 - a * h01
+    e10 = -0.5 * da * t0 - b * h10
+    e11 = 0.5 * db * t1 - b * h11
+    Mq = np.empty((2, 2))
+    Cq = np.empty((2, 2))
+    for r in range(2):
+        ir0 = i00 if r == 0 else i01     # (A⁻¹)ᵀ row r = column r of A⁻¹
+        ir1 = i10 if r == 0 else i11
+        for c in range(2):
+            ic0 = i00 if c == 0 else i01
+            ic1 = i10 if c == 0 else i11
+            Mq[r, c] = ir0 * a * ic0 + ir1 * b * ic1
+            Cq[r, c] = (ir0 * (e00 * ic0 + e01 * ic1) + ir1 * (e10 * ic0 + e11 * ic1))
+    Gq = np.empty(2)
+    Gq[0] = i00 * G0 + i10 * G1
+    Gq[1] = i01 * G0 + i11 * G1
     return Mq, Cq, Gq
+
+
+@njit(cache=True)
+def gravity_q(x, y, p):
+    """G_q alone (for the estimator): A⁻ᵀ G_θ."""
+    l3 = _L(p, 3)
+    al, ph = theta_of_q(x, y, l3)
+    sa, ca, sp, cp = math.sin(al), math.cos(al), math.sin(ph), math.cos(ph)
+    a, b, mw, mdw = _ab(ph, p)
+    G0 = -p[_P_G] * mw * sa
+    G1 = p[_P_G] * mdw * ca
+    A0, A1, A3 = -l3 * ca * cp, l3 * sa * sp, l3 * cp
+    g1 = G1 / A3
+    g0 = G0 / A0
+    # A⁻ᵀ G: A = [[A0, A1], [0, A3]] → A⁻ᵀ = [[1/A0, 0], [−A1/(A0 A3), 1/A3]]
+    out = np.empty(2)
+    out[0] = g0
+    out[1] = -A1 / (A0 * A3) * G0 + g1
+    return out
 
 
 @njit(cache=True)
@@ -579,18 +632,32 @@ def _motor_friction(j, w, p):
 
 @njit(cache=True)
 def _implicit_friction(j, w0, tau_net, p):
-    """Friction torque of the backward-Euler motor step (bisection on a monotone function)."""
-    I, dt, Fc = p[_P_IM + j], p[_P_DT], p[_P_FC + j]
+    """Friction torque of the backward-Euler motor step: root of the monotone
+    ``g(ω) = ω − ω_free + (dt/I) F_c tanh(β ω)`` by Newton safeguarded with bisection."""
+    I, dt, Fc, beta = p[_P_IM + j], p[_P_DT], p[_P_FC + j], p[_P_BETA + j]
+    c = dt / I * Fc
     w_free = w0 + dt / I * tau_net
-    lo = w_free - dt / I * Fc - 1e-12
-    hi = w_free + dt / I * Fc + 1e-12
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if mid - w_free + dt / I * _motor_friction(j, mid, p) > 0.0:
-            hi = mid
+    if c == 0.0:
+        return 0.0
+    lo = w_free - c - 1e-12
+    hi = w_free + c + 1e-12
+    w = min(max(0.0, lo), hi)
+    for _ in range(100):
+        th = math.tanh(beta * w)
+        g = w - w_free + c * th
+        if g > 0.0:
+            hi = w
         else:
-            lo = mid
-    return _motor_friction(j, 0.5 * (lo + hi), p)
+            lo = w
+        step = g / (1.0 + c * beta * (1.0 - th * th))
+        w_new = w - step
+        if not (lo < w_new < hi):
+            w_new = 0.5 * (lo + hi)
+        if abs(w_new - w) < 1e-13:
+            w = w_new
+            break
+        w = w_new
+    return Fc * math.tanh(beta * w)
 
 
 @njit(cache=True)
@@ -727,26 +794,47 @@ def deriv(s, u, f_h, p):
 # ---- estimators (§3.1, §4.2, used by measure and the reproduction) ---------------------
 
 @njit(cache=True)
+def _spring_n_grad(i, P0, P1, P2, qmj, p):
+    """Scalar (n_i, ∂n_i/∂x, ∂n_i/∂y, ∂n_i/∂z) of spring i (same as :func:`spring_kinematics`)."""
+    ia, ib, ac, r, sgn, j, sig, lref = _spring_geom(i, p)
+    Pa = P0 if ia == 0 else P1
+    b = P1 if ia == 0 else P0
+    xi = sgn * (Pa - ac)
+    Z = P2 + r
+    rho2 = xi * xi + Z * Z
+    rho = math.sqrt(rho2)
+    d = math.sqrt(max(rho2 - r * r, 1e-12))
+    ln = math.sqrt(d * d + b * b)
+    th = math.atan2(xi, Z) - math.acos(min(r / rho, 1.0))
+    n = ln + r * th + sig * p[_P_RP1] * qmj - lref
+    ga = sgn * (xi / ln + r * (Z / rho2 - r * xi / (rho2 * d)))
+    gz = Z / ln + r * (-xi / rho2 - r * Z / (rho2 * d))
+    gb = b / ln
+    if ia == 0:
+        return n, ga, gb, gz
+    return n, gb, ga, gz
+
+
+@njit(cache=True)
 def estimate_ptr(qm, nA, nB, p):
     """P_Tr (3) from encoders and upper-spring potentiometers: eqs 5-9 by Newton on the sphere."""
     r1 = p[_P_RP1]
+    l3 = _L(p, 3)
     x = -(nA - r1 * qm[0])
     y = nB - r1 * qm[1]
-    for _ in range(8):
-        P = transmission_point(x, y, p)
-        n, grad, _, _ = spring_kinematics(P, qm, p)
-        J = _jtr(x, y, p)
-        f0, f1 = n[0] - nA, n[1] - nB
-        j00 = grad[0, 0] + grad[0, 2] * J[2, 0]
-        j01 = grad[0, 1] + grad[0, 2] * J[2, 1]
-        j10 = grad[1, 0] + grad[1, 2] * J[2, 0]
-        j11 = grad[1, 1] + grad[1, 2] * J[2, 1]
+    for _ in range(10):
+        z, zx, zy = sphere_z(x, y, l3)
+        nA_, a0, a1, a2 = _spring_n_grad(0, x, y, z, qm[0], p)
+        nB_, b0, b1, b2 = _spring_n_grad(1, x, y, z, qm[1], p)
+        f0, f1 = nA_ - nA, nB_ - nB
+        j00, j01 = a0 + a2 * zx, a1 + a2 * zy
+        j10, j11 = b0 + b2 * zx, b1 + b2 * zy
         det = j00 * j11 - j01 * j10
         dx = (j11 * f0 - j01 * f1) / det
         dy = (-j10 * f0 + j00 * f1) / det
         x -= dx
         y -= dy
-        if abs(dx) + abs(dy) < 1e-13:
+        if abs(dx) + abs(dy) < 1e-12:
             break
     return transmission_point(x, y, p)
 
@@ -794,10 +882,7 @@ def measure(s, f_h, p, noise):
     P = estimate_ptr(qm, nA, nB, p)
     F = estimate_ftr(P, qm, nA, nB, p)
     J = _jtr(P[0], P[1], p)
-    s_est = np.zeros(8)
-    s_est[0:2] = qm
-    s_est[2], s_est[3] = P[0], P[1]
-    _, _, Gq = joint_space_model(s_est, p)
+    Gq = gravity_q(P[0], P[1], p)
     k_a = amplification(p)
     out = np.empty(2)
     for c in range(2):
