@@ -10,6 +10,7 @@ import importlib
 
 PLANTS = {
     "five_bar": "rehab_envs.plants.five_bar:FiveBar",
+    "uhp": "rehab_envs.plants.uhp:UHP",
 }
 CONTROLLERS = {
     "ct": "rehab_envs.controllers.computed_torque:ComputedTorque",
@@ -20,6 +21,8 @@ TASKS = {
 # env id (without the namespace) -> default constructor kwargs of AssistEnv
 ENVS = {
     "FiveBarCT-v0": dict(plant="five_bar", controller="ct", task="peng_circle"),
+    "UHPCT-v0": dict(plant="uhp", controller="ct", task="peng_circle",
+                     task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
 }
 
 
