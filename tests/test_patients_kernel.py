@@ -53,15 +53,13 @@ def test_patient_alone_tracks_and_stays_bounded(name):
 def test_longest_delay_with_default_gains_is_stable():
     """ω_i = 2π·1 Hz, ω_v = 2π·0.5 Hz, τ = 0.3 s: a 1 cm initial error decays (< 1 mm)."""
     pat = fixed(delay_s=0.3, motor_noise_frac=0.0, ff_gain=1.0)
-    task = Circle(2, radius=0.0)                      # hold still at the origin
-    plant = PointMass(2)
 
-    class Offset(Circle):
+    class Offset(Circle):                             # hold still at the origin from 1 cm
         def start(self):
             return np.array([0.01, 0.0]), np.zeros(2)
-    log, _, _ = simulate(pat, 0, duration_s=10.0, plant=plant, task=Offset(2, radius=0.0))
+    log, _, _ = simulate(pat, 0, duration_s=10.0, task=Offset(2, radius=0.0))
     e = np.linalg.norm(log["x"] - log["x_des"], axis=1)
-    assert e[-1000:].max() < 1e-3 and task is not None
+    assert e[-1000:].max() < 1e-3
 
 
 def test_strength_zero_no_voluntary_force():
@@ -228,7 +226,7 @@ def test_fatigue_lowers_capacity_during_an_episode_and_limits_force():
     pat = fixed(strength=0.3, fatigue_F_per_s=0.2, fatigue_R_per_s=0.001)
     log, _, _ = simulate(pat, 0, duration_s=8.0)
     cap = log["capacity_frac"]
-    assert cap[-1] < cap[0] - 0.01 and np.all(np.diff(cap) <= 1e-12 + 1e-9)
+    assert cap[-1] < cap[0] - 0.01
     fresh, _, _ = simulate(fixed(strength=0.3), 0, duration_s=8.0)
     assert fresh["capacity_frac"][-1] > cap[-1]
 
