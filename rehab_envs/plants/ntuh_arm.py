@@ -23,7 +23,8 @@ base yawed by +90° and moved to the GH centre): this verifies eq 1 against both
 (tested). The inverse mapping needs the GH position the robot holds (the paper
 pre-programs it): ``a₂, a₃`` place frame 3 at ``p_GH − a₄(cos φ, sin φ)`` with
 ``φ = θ_sh + π/2`` (2-link inverse kinematics), ``θ₄ = φ − θ₂ − θ₃``. Table I gives no
-lengths; a₂, a₃, a₄ and the GH position are *ours* (configurable).
+lengths; a₂, a₃, a₄ and the GH position (in frame {1}, i.e. after the constant θ₁ = π/2
+yaw of the prismatic joint) are *ours* (configurable).
 
 Actuation. ``θ̇_h = A θ̇_r`` with the constant 4×7 matrix A of eq 1. With the GH held, a
 robot command ``τ_r = Aᵀ τ_h`` (joints 2–4 each carry the full horizontal moment — the
@@ -142,7 +143,7 @@ class NTUHArmParams:
     robot_a2_m: float = 0.20
     robot_a3_m: float = 0.20
     robot_a4_m: float = 0.10
-    robot_gh_xy_m: tuple = (0.25, 0.15)           # GH centre in the robot base frame
+    robot_gh_xy_m: tuple = (0.25, 0.15)           # GH centre in robot frame {1} (after θ₁ = π/2)
     robot_gh_height_m: float = 0.0                # d₁
 
     def __post_init__(self):
@@ -257,31 +258,6 @@ def param_array(par: NTUHArmParams, robot_reflected: bool = True, friction: bool
 # ---- kinematics ------------------------------------------------------------------------
 
 @njit(cache=True)
-def _rz(th):
-    c, s = np.cos(th), np.sin(th)
-    R = np.zeros((3, 3))
-    R[0, 0], R[0, 1], R[1, 0], R[1, 1], R[2, 2] = c, -s, s, c, 1.0
-    return R
-
-
-@njit(cache=True)
-def _rx(al):
-    c, s = np.cos(al), np.sin(al)
-    R = np.zeros((3, 3))
-    R[0, 0], R[1, 1], R[1, 2], R[2, 1], R[2, 2] = 1.0, c, -s, s, c
-    return R
-
-
-@njit(cache=True)
-def _m3(A, B):
-    out = np.zeros((3, 3))
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-    return out
-
-
-@njit(cache=True)
 def frames(q, p):
     """DH frames of Table II at joint angles q.
 
@@ -292,26 +268,43 @@ def frames(q, p):
     O = np.zeros((5, 3))
     R = np.zeros((5, 3, 3))
     RB = np.zeros((4, 3, 3))
-    R[0] = np.eye(3)
-    d = (0.0, 0.0, p[P_LU], 0.0)
-    a = (0.0, 0.0, 0.0, p[P_LF])
-    home = (np.pi / 2, np.pi / 2, 0.0, -np.pi / 2)
-    alpha = (np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2)
+    R[0, 0, 0] = 1.0
+    R[0, 1, 1] = 1.0
+    R[0, 2, 2] = 1.0
     for i in range(4):
-        RB[i] = _m3(R[i], _rz(q[i] + home[i]))
-        # origin: + d along z_{i-1}, + a along x_i (x of RB_i)
+        if i == 0:
+            th, d, a, al = q[0] + 0.5 * np.pi, 0.0, 0.0, 0.5 * np.pi
+        elif i == 1:
+            th, d, a, al = q[1] + 0.5 * np.pi, 0.0, 0.0, 0.5 * np.pi
+        elif i == 2:
+            th, d, a, al = q[2], p[P_LU], 0.0, -0.5 * np.pi
+        else:
+            th, d, a, al = q[3] - 0.5 * np.pi, 0.0, p[P_LF], -0.5 * np.pi
+        ct, st = np.cos(th), np.sin(th)
+        ca, sa = np.cos(al), np.sin(al)
         for k in range(3):
-            O[i + 1, k] = O[i, k] + d[i] * R[i, k, 2] + a[i] * RB[i, k, 0]
-        R[i + 1] = _m3(RB[i], _rx(alpha[i]))
+            x0, y0, z0 = R[i, k, 0], R[i, k, 1], R[i, k, 2]
+            bx = x0 * ct + y0 * st            # RB = R · Rz(th)
+            by = -x0 * st + y0 * ct
+            RB[i, k, 0] = bx
+            RB[i, k, 1] = by
+            RB[i, k, 2] = z0
+            R[i + 1, k, 0] = bx               # R' = RB · Rx(al)
+            R[i + 1, k, 1] = by * ca + z0 * sa
+            R[i + 1, k, 2] = -by * sa + z0 * ca
+            O[i + 1, k] = O[i, k] + d * z0 + a * bx
     return O, R, RB
+
+
+@njit(cache=True)
+def _cr(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
 @njit(cache=True)
 def _cross(a, b):
     out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
+    out[0], out[1], out[2] = _cr(a[0], a[1], a[2], b[0], b[1], b[2])
     return out
 
 
@@ -319,6 +312,11 @@ def _cross(a, b):
 def com_points(q, p):
     """World COM positions of the upper arm and forearm+hand (2×3)."""
     O, R, RB = frames(q, p)
+    return _coms(O, R, RB, p)
+
+
+@njit(cache=True)
+def _coms(O, R, RB, p):
     c = np.zeros((2, 3))
     for k in range(3):
         c[0, k] = O[2, k] + p[P_UA + 1] * R[2, k, 2]       # along the humerus z₂
@@ -327,77 +325,73 @@ def com_points(q, p):
 
 
 @njit(cache=True)
+def _point_jacobian(O, R, point, n_joints):
+    J = np.zeros((6, 4))
+    for i in range(n_joints):
+        zx, zy, zz = R[i, 0, 2], R[i, 1, 2], R[i, 2, 2]
+        vx, vy, vz = _cr(zx, zy, zz, point[0] - O[i, 0], point[1] - O[i, 1], point[2] - O[i, 2])
+        J[0, i], J[1, i], J[2, i] = vx, vy, vz
+        J[3, i], J[4, i], J[5, i] = zx, zy, zz
+    return J
+
+
+@njit(cache=True)
 def point_jacobian(q, p, point, n_joints):
     """6×4 geometric Jacobian ``[v; ω]`` of a point moving with link ``n_joints``."""
     O, R, RB = frames(q, p)
-    J = np.zeros((6, 4))
-    for i in range(n_joints):
-        z = R[i, :, 2].copy()
-        r = point - O[i]
-        v = _cross(z, r)
-        J[0:3, i] = v
-        J[3:6, i] = z
-    return J
+    return _point_jacobian(O, R, point, n_joints)
 
 
 @njit(cache=True)
 def wrist_jacobian(q, p):
     O, R, RB = frames(q, p)
-    return point_jacobian(q, p, O[4].copy(), 4)
+    return _point_jacobian(O, R, O[4], 4)
 
 
 # ---- dynamics --------------------------------------------------------------------------
 
 @njit(cache=True)
-def _link_data(q, p):
-    """Per mass-carrying link (upper arm = link 3, forearm = link 4): mass, COM, world
-    inertia, plus joint axes z_{i-1} and origins o_{i-1}."""
-    O, R, RB = frames(q, p)
-    Z = np.zeros((4, 3))
-    for i in range(4):
-        Z[i] = R[i, :, 2]
-    com = np.zeros((2, 3))
-    Iw = np.zeros((2, 3, 3))
-    mass = np.zeros(2)
-    nlink = np.zeros(2, dtype=np.int64)
-    # upper arm: body RB[2], cylinder axis = local z; forearm: body RB[3], axis = local x
-    mass[0], mass[1] = p[P_UA], p[P_FA]
-    nlink[0], nlink[1] = 3, 4
-    for k in range(3):
-        com[0, k] = O[2, k] + p[P_UA + 1] * R[2, k, 2]
-        com[1, k] = O[3, k] + p[P_FA + 1] * RB[3, k, 0]
-    Iloc = np.zeros((2, 3))
-    Iloc[0, 0], Iloc[0, 1], Iloc[0, 2] = p[P_UA + 2], p[P_UA + 2], p[P_UA + 3]
-    Iloc[1, 0], Iloc[1, 1], Iloc[1, 2] = p[P_FA + 3], p[P_FA + 2], p[P_FA + 2]
-    for l in range(2):
-        Rb = RB[2 + l]
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for k in range(3):
-                    acc += Rb[i, k] * Iloc[l, k] * Rb[j, k]
-                Iw[l, i, j] = acc
-    return mass, com, Iw, nlink, Z, O[:4].copy()
-
-
-@njit(cache=True)
 def mass_matrix_and_derivs(q, p, want_derivs):
-    """Arm inertia matrix M_h (4×4), its partials dM[k] = ∂M/∂q_k, and the COM Jacobians."""
-    mass, com, Iw, nlink, Z, O = _link_data(q, p)
+    """Arm inertia matrix M_h (4×4), its partials dM[k] = ∂M/∂q_k, and the COM Jacobians.
+
+    ``M = Σ_l m_l J_vlᵀ J_vl + J_ωlᵀ I_l J_ωl`` over the upper arm (link 3) and forearm
+    (link 4); the partials use ``∂z_i/∂q_k = z_k × z_i`` (k < i), the corresponding rules
+    for the COM lever arms, and ``∂I_l/∂q_k = [z_k]× I_l − I_l [z_k]×``.
+    """
+    O, R, RB = frames(q, p)
+    com = _coms(O, R, RB, p)
     M = np.zeros((4, 4))
     dM = np.zeros((4, 4, 4))
     Jv = np.zeros((2, 3, 4))
+    Jw = np.zeros((3, 4))
+    dJv = np.zeros((3, 4))
+    dJw = np.zeros((3, 4))
+    I = np.zeros((3, 3))
+    dI = np.zeros((3, 3))
+    mass = np.empty(2)
+    mass[0], mass[1] = p[P_UA], p[P_FA]
     for l in range(2):
-        nl = nlink[l]
-        Jw = np.zeros((3, 4))
-        for i in range(nl):
-            v = _cross(Z[i], com[l] - O[i])
-            Jv[l, :, i] = v
-            Jw[:, i] = Z[i]
+        nl = 3 + l
         m = mass[l]
-        I = Iw[l]
-        for i in range(4):
-            for j in range(4):
+        # world inertia: body RB[2] (upper arm, axis = local z) or RB[3] (forearm, local x)
+        if l == 0:
+            i0, i1, i2 = p[P_UA + 2], p[P_UA + 2], p[P_UA + 3]
+        else:
+            i0, i1, i2 = p[P_FA + 3], p[P_FA + 2], p[P_FA + 2]
+        for a in range(3):
+            for b in range(3):
+                I[a, b] = (RB[2 + l, a, 0] * i0 * RB[2 + l, b, 0]
+                           + RB[2 + l, a, 1] * i1 * RB[2 + l, b, 1]
+                           + RB[2 + l, a, 2] * i2 * RB[2 + l, b, 2])
+        Jw[:, :] = 0.0
+        cx, cy, cz = com[l, 0], com[l, 1], com[l, 2]
+        for i in range(nl):
+            zx, zy, zz = R[i, 0, 2], R[i, 1, 2], R[i, 2, 2]
+            vx, vy, vz = _cr(zx, zy, zz, cx - O[i, 0], cy - O[i, 1], cz - O[i, 2])
+            Jv[l, 0, i], Jv[l, 1, i], Jv[l, 2, i] = vx, vy, vz
+            Jw[0, i], Jw[1, i], Jw[2, i] = zx, zy, zz
+        for i in range(nl):
+            for j in range(nl):
                 acc = 0.0
                 for k in range(3):
                     acc += m * Jv[l, k, i] * Jv[l, k, j]
@@ -407,28 +401,30 @@ def mass_matrix_and_derivs(q, p, want_derivs):
         if not want_derivs:
             continue
         for kq in range(nl):
-            zk = Z[kq]
-            dJv = np.zeros((3, 4))
-            dJw = np.zeros((3, 4))
+            kx, ky, kz = R[kq, 0, 2], R[kq, 1, 2], R[kq, 2, 2]
+            dJv[:, :] = 0.0
+            dJw[:, :] = 0.0
             for i in range(nl):
+                zx, zy, zz = R[i, 0, 2], R[i, 1, 2], R[i, 2, 2]
                 if kq < i:
-                    dJv[:, i] = _cross(zk, _cross(Z[i], com[l] - O[i]))
-                    dJw[:, i] = _cross(zk, Z[i])
+                    vx, vy, vz = Jv[l, 0, i], Jv[l, 1, i], Jv[l, 2, i]
+                    dJv[0, i], dJv[1, i], dJv[2, i] = _cr(kx, ky, kz, vx, vy, vz)
+                    dJw[0, i], dJw[1, i], dJw[2, i] = _cr(kx, ky, kz, zx, zy, zz)
                 else:
-                    dJv[:, i] = _cross(Z[i], _cross(zk, com[l] - O[kq]))
-            # ∂I_w/∂q_k = S I − I S with S = [z_k]× (the link turns about z_k)
-            S = np.zeros((3, 3))
-            S[0, 1], S[0, 2], S[1, 2] = -zk[2], zk[1], -zk[0]
-            S[1, 0], S[2, 0], S[2, 1] = zk[2], -zk[1], zk[0]
-            dI = np.zeros((3, 3))
+                    rx, ry, rz = _cr(kx, ky, kz, cx - O[kq, 0], cy - O[kq, 1], cz - O[kq, 2])
+                    dJv[0, i], dJv[1, i], dJv[2, i] = _cr(zx, zy, zz, rx, ry, rz)
+            # dI = S I − I S, S = [k]×:  (S I)[a,b] = (k × I[:,b])[a]
+            for b in range(3):
+                ux, uy, uz = _cr(kx, ky, kz, I[0, b], I[1, b], I[2, b])
+                dI[0, b], dI[1, b], dI[2, b] = ux, uy, uz
             for a in range(3):
-                for b in range(3):
-                    acc = 0.0
-                    for c in range(3):
-                        acc += S[a, c] * I[c, b] - I[a, c] * S[c, b]
-                    dI[a, b] = acc
-            for i in range(4):
-                for j in range(4):
+                # (I S)[a, :] = −(k × I[a, :]) since I S = −(S I)ᵀ for symmetric I
+                ux, uy, uz = _cr(kx, ky, kz, I[a, 0], I[a, 1], I[a, 2])
+                dI[a, 0] += ux
+                dI[a, 1] += uy
+                dI[a, 2] += uz
+            for i in range(nl):
+                for j in range(i, nl):
                     acc = 0.0
                     for k in range(3):
                         acc += m * (dJv[k, i] * Jv[l, k, j] + Jv[l, k, i] * dJv[k, j])
@@ -437,12 +433,30 @@ def mass_matrix_and_derivs(q, p, want_derivs):
                                     + Jw[k, i] * dI[k, r] * Jw[r, j]
                                     + Jw[k, i] * I[k, r] * dJw[r, j])
                     dM[kq, i, j] += acc
+                    if j != i:
+                        dM[kq, j, i] += acc
     return M, dM, Jv, mass
 
 
 @njit(cache=True)
+def gravity_torque(q, p):
+    """G_h(θ) = Σ_l m_l g J_vl[z, :] (without the inertia computations)."""
+    O, R, RB = frames(q, p)
+    com = _coms(O, R, RB, p)
+    G = np.zeros(4)
+    g = p[P_G]
+    for l in range(2):
+        m = p[P_UA] if l == 0 else p[P_FA]
+        for i in range(3 + l):
+            # z-component of z_i × (c − o_i)
+            vz = R[i, 0, 2] * (com[l, 1] - O[i, 1]) - R[i, 1, 2] * (com[l, 0] - O[i, 0])
+            G[i] += m * g * vz
+    return G
+
+
+@njit(cache=True)
 def arm_dynamics(q, qd, p):
-    """(M_h, C, G_h) of the arm alone (eq 6 without friction)."""
+    """(M_h, C, G_h) of the arm alone (eq 6 without friction); C from Christoffel symbols."""
     M, dM, Jv, mass = mass_matrix_and_derivs(q, p, True)
     C = np.zeros((4, 4))
     for i in range(4):
@@ -588,6 +602,11 @@ def sensor_frames(q, p):
     {sg} is the wrist frame {4}.
     """
     O, R, RB = frames(q, p)
+    return _sensor_frames(O, R, RB, p)
+
+
+@njit(cache=True)
+def _sensor_frames(O, R, RB, p):
     o_su = O[2] + p[P_CUFF] * R[2, :, 2]
     return o_su, RB[2].copy(), O[4].copy(), R[4].copy()
 
@@ -596,7 +615,8 @@ def sensor_frames(q, p):
 def sensor_wrenches(q, tau_int, p):
     """Physical sensor readings [f_su, n_su, f_sg, n_sg] (in sensor frames) for an
     interaction torque ``tau_int`` the arm exerts on the robot (see module docstring)."""
-    o_su, R_su, o_sg, R_sg = sensor_frames(q, p)
+    O, R, RB = frames(q, p)
+    o_su, R_su, o_sg, R_sg = _sensor_frames(O, R, RB, p)
     share = p[P_SHARE]
     tg = np.empty(4)
     tc = np.zeros(4)
@@ -604,8 +624,8 @@ def sensor_wrenches(q, tau_int, p):
         tg[i] = share * tau_int[i]
         tc[i] = (1.0 - share) * tau_int[i]
     tg[3] = tau_int[3]
-    Jg = point_jacobian(q, p, o_sg, 4)
-    Jc = point_jacobian(q, p, o_su, 4)   # elbow column kept: forces zero moment about it
+    Jg = _point_jacobian(O, R, o_sg, 4)
+    Jc = _point_jacobian(O, R, o_su, 4)   # elbow column kept: forces zero moment about it
     wg = _min_norm_wrench(Jg, tg)
     wc = _min_norm_wrench(Jc, tc)
     out = np.zeros(12)
@@ -635,7 +655,7 @@ def _ft_transform(R, P, f, n):
 def torque_from_sensors(q, w, p):
     """Eqs 2–5: joint torques from the two sensor wrenches ``w`` (12, sensor frames)."""
     O, R, RB = frames(q, p)
-    o_su, R_su, o_sg, R_sg = sensor_frames(q, p)
+    o_su, R_su, o_sg, R_sg = _sensor_frames(O, R, RB, p)
     R2, o2 = R[2], O[2]
     R4, o4 = R[4], O[4]
     # eq 2: {su} -> {2}; ²R_su = R2ᵀ R_su, ²P_su = R2ᵀ (o_su − o2)
@@ -661,7 +681,7 @@ def torque_from_sensors(q, w, p):
     wt[0:3] = f4u + f4g
     wt[3:6] = n4u + n4g
     # eq 5: ⁴J₄ = blockdiag(R4ᵀ, R4ᵀ) J (wrist Jacobian in frame {4})
-    J = point_jacobian(q, p, o4.copy(), 4)
+    J = _point_jacobian(O, R, o4, 4)
     tau = np.zeros(4)
     for i in range(4):
         acc = 0.0
@@ -676,8 +696,7 @@ def torque_from_sensors(q, w, p):
 @njit(cache=True)
 def interaction_torque(s, f_h, p):
     """τ_int = τ_m − G_h(θ): what the arm exerts on the robot (eq 7's assumption)."""
-    M, C, G = arm_dynamics(s[:4], s[4:8], p)
-    return f_h - G
+    return f_h - gravity_torque(s[:4], p)
 
 
 @njit(cache=True)
