@@ -9,6 +9,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 COLUMNS = ("paper", "quantity", "paper_value", "simulated_value", "unit", "status")
 
 
@@ -17,9 +19,10 @@ class Row:
     """One line of ``reproduction.csv``.
 
     ``status`` is ``reproduced`` when the simulated value agrees with the printed one
-    within ``rel_tol``/``abs_tol`` and ``differs`` otherwise; rows without a printed value
+    within ``rel_tol``/``abs_tol`` (or, for ``claim="at_most"``, does not exceed it — the
+    paper's "≤ 1.2 mm") and ``differs`` otherwise; rows without a printed value
     (``paper_value=None``) are ``computed``. ``note`` explains a difference and goes into
-    the report, not the CSV.
+    ``notes.md``, not the CSV.
     """
 
     paper: str
@@ -30,6 +33,7 @@ class Row:
     rel_tol: float = 0.05
     abs_tol: float = 0.0
     note: str = ""
+    claim: str = "approx"
 
     @property
     def status(self) -> str:
@@ -37,6 +41,8 @@ class Row:
             return "computed"
         if not math.isfinite(self.simulated_value):
             return "differs"
+        if self.claim == "at_most":
+            return "reproduced" if self.simulated_value <= self.paper_value else "differs"
         tol = max(self.abs_tol, self.rel_tol * abs(self.paper_value))
         return "reproduced" if abs(self.simulated_value - self.paper_value) <= tol else "differs"
 
@@ -72,3 +78,37 @@ def write_reproduction(rows: list[Row], out_dir: Path) -> Path:
             notes.append(f"- **{r.paper} / {r.quantity}** ({r.status}): {r.note}")
     atomic_write_text(Path(out_dir) / "notes.md", "\n".join(notes) + "\n")
     return out
+
+
+def simulate(plant, controller, task, patient, assist, duration_s: float, dt_s: float = 0.001,
+             model_p=None, seed: int = 0, x0=None, xdot0=None) -> dict[str, np.ndarray]:
+    """Run one composition for ``duration_s`` at a fixed assistance with a full 1 kHz log.
+
+    The same compiled loop as the environments (:func:`rehab_envs.core.kernel.make_runner`),
+    without the action-period machinery: what a paper's simulation does. Returns the
+    named log columns (:class:`~rehab_envs.core.kernel.LogLayout`), cut short if the state
+    became non-finite — use it for plots and reproduction numbers.
+    """
+    from rehab_envs.core.kernel import LogLayout, make_runner
+
+    k = plant.kernels
+    loop = make_runner(task.desired, k.observe, k.model, k.regressor, k.actuate, k.deriv,
+                       k.measure, controller.control, patient.force,
+                       getattr(controller, "reference", None))
+    rng = np.random.default_rng(seed)
+    pat_p, pat_mem, _ = patient.reset(rng, plant, task)
+    start = task.start()
+    s = plant.initial_state(start[0] if x0 is None else x0, start[1] if xdot0 is None else xdot0)
+    plant_p = plant.param_array()
+    model_p = plant_p if model_p is None else model_p
+    ctrl_p = controller.param_array(plant)
+    mem = controller.initial_memory(plant, s)
+    n = int(round(duration_s / dt_s))
+    n_pn = int(patient.n_noise)
+    noise = rng.standard_normal((n, n_pn + int(plant.n_sensor_noise)))
+    layout = LogLayout(plant.dim, plant.n_u, len(controller.diag_names), len(patient.diag_names))
+    log = np.zeros((n, layout.width))
+    _, _, done = loop.run(s, 0.0, dt_s, n, np.asarray(assist, float), task.param_array(),
+                          plant_p, model_p, ctrl_p, mem, pat_p, pat_mem, noise, n_pn,
+                          np.zeros(plant.dim), log)
+    return layout.split(log[:done])
