@@ -18,8 +18,12 @@ Looft, Herkert & Frey-Law (2018, J Biomech 77:16) add the rest-recovery multipli
 ``R_e = r R`` while resting (TL = 0), ``R_e = R`` otherwise. Values used:
 
 - F = 0.00912 s⁻¹, R = 0.00094 s⁻¹: Frey-Law, Looft & Heitsman (2012, J Biomech 45:1803),
-  elbow (recalled from their table; the abstract, checked, quotes the shoulder R = 0.00168
-  s⁻¹ and the ankle pair 0.00589 / 0.0182 s⁻¹, the range the elbow values lie in).
+  elbow, as recalled from their table — not re-checked here. Their abstract (checked)
+  quotes the ankle pair F = 0.00589, R = 0.0182 s⁻¹ and the shoulder R = 0.00168 s⁻¹, but
+  prints F_shoulder = 0.00058 s⁻¹, which would make the shoulder the least fatigable joint
+  against the short shoulder endurance times the paper fits; it reads like a misprint of
+  0.0182, so no shoulder value is used. The elbow values give the expected endurance:
+  at 50 % MVC the reserve M_R = 0.5 is exhausted after ≈ 0.5/(F·0.5) ≈ 110 s.
 - r = 15: Looft et al. 2018 for elbow, knee and ankle (30 for the hand), confirmed for
   the shoulder by Looft & Frey-Law 2020.
 - L_D = L_R = 10 s⁻¹: Xia & Frey-Law 2008.

@@ -51,6 +51,16 @@ def _is_num(v) -> bool:
         and math.isfinite(float(v))
 
 
+def _label(name: str) -> str:
+    """``name [unit]`` from PatientParams (pu = cm on metre plants, deg on radian ones)."""
+    from rehab_envs.patients.params import FIELDS
+    f = FIELDS.get(name)
+    if f is None:
+        return name
+    unit = f.metadata["unit"].replace("pu", "cm|deg")
+    return name if unit == "1" else f"{name} [{unit}]"
+
+
 def _order(names: Iterable[str]) -> list[str]:
     names = list(names)
     first = [n for n in PRIORITY if n in names]
@@ -121,7 +131,7 @@ def population_figure(population, out_path, n: int = 200) -> Path:
     fig, axes = plt.subplots(nr, nc, figsize=(3.2 * nc, 2.4 * nr), squeeze=False)
     for ax, k in zip(axes.ravel(), names):
         ax.hist(cols[k], bins=min(20, max(5, len(cols[k]) // 5)), color="tab:blue", alpha=0.8)
-        ax.set_xlabel(k)
+        ax.set_xlabel(_label(k), fontsize=8)
         ax.set_ylabel("patients")
     for ax in axes.ravel()[len(names):]:
         ax.set_visible(False)
@@ -187,12 +197,12 @@ def baseline_variation_figure(results_rows, out_path, max_params: int = 6) -> Pa
                         mids.append(0.5 * (a + b))
                         means.append(ys[yk][inb].mean())
                 ax.plot(mids, means, color=col, lw=1.5)
-            ax.set_xlabel(k)
+            ax.set_xlabel(_label(k), fontsize=8)
             if j == 0:
                 ax.set_ylabel(yk)
-    fig.legend(loc="upper center", ncol=min(len(policies), 5), fontsize=8)
-    fig.suptitle("how error and assistance vary across patients", y=1.04)
-    fig.tight_layout()
+    fig.suptitle("how error and assistance vary across patients (lines: means per quintile)")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.legend(loc="lower center", ncol=min(len(policies), 6), fontsize=8, frameon=False)
     out = _save(fig, out_path)
     plt.close(fig)
     return out
