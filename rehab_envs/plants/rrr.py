@@ -356,7 +356,7 @@ def inverse_kinematics(x, params: RRRParams) -> np.ndarray:
     q3 = params.elbow_sign * np.arccos(c3)
     q2 = np.arctan2(h, rho) - np.arctan2(l3 * np.sin(q3), l2 + l3 * np.cos(q3))
     q1 = np.arctan2(-x[2] / rho, x[0] / rho) if rho != 0 else 0.0
-    return np.array([q1, q2, q3])
+    return np.angle(np.exp(1j * np.array([q1, q2, q3])))     # wrapped to (−π, π]
 
 
 def link_kinetic_energy(q, qd, params: RRRParams) -> float:

@@ -1,0 +1,206 @@
+"""RRR arm of seed 003 §V-A: convention, energy, finite differences, skew, regressor, MuJoCo."""
+import numpy as np
+import pytest
+
+from rehab_envs.core.components import Plant
+from rehab_envs.plants import rrr
+from rehab_envs.plants.rrr import RRR, RRRParams
+
+PLANT = RRR()
+P = PLANT.param_array()
+TH = PLANT.theta()
+H = 1e-6
+
+
+def _random_states(n, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        q = rng.uniform(-np.pi, np.pi, 3)
+        J = rrr.jacobian(q, P)
+        if abs(np.linalg.det(J)) > 0.02:      # away from singular poses
+            out.append((q, rng.normal(0, 1.5, 3)))
+    return out
+
+
+def test_paper_initial_position():
+    """q0 = [2.3, 2.7, 1.2] rad ↦ x0 = [0.5430, 0.3698, 0.6078] m, ‖x0 − x_des(0)‖ = 0.3366 m."""
+    x0 = rrr.forward_kinematics(np.array(RRR.paper_q0_rad), P)
+    np.testing.assert_allclose(x0, [0.5430, 0.3698, 0.6078], atol=5e-5)
+    xdes0 = np.full(3, 0.5) + 0.3 * np.ones(3) / np.sqrt(3)
+    assert abs(np.linalg.norm(x0 - xdes0) - 0.3366) < 5e-5
+
+
+def test_closed_form_forward_kinematics():
+    for q, _ in _random_states(5, 1):
+        rho = 0.5 * np.cos(q[1]) + 0.5 * np.cos(q[1] + q[2])
+        ref = [rho * np.cos(q[0]), 0.5 + 0.5 * np.sin(q[1]) + 0.5 * np.sin(q[1] + q[2]),
+               -rho * np.sin(q[0])]
+        np.testing.assert_allclose(rrr.forward_kinematics(q, P), ref, atol=1e-14)
+
+
+def test_inverse_kinematics_roundtrip_paper_branch():
+    q0 = np.array(RRR.paper_q0_rad)
+    q = rrr.inverse_kinematics(rrr.forward_kinematics(q0, P), PLANT.params)
+    np.testing.assert_allclose(q, q0, atol=1e-12)
+    s = PLANT.initial_state(rrr.forward_kinematics(q0, P), np.array([0.1, -0.2, 0.05]))
+    x, xd = rrr.observe(s, P)
+    np.testing.assert_allclose(xd, [0.1, -0.2, 0.05], atol=1e-12)
+    with pytest.raises(ValueError, match="outside the workspace"):
+        PLANT.initial_state(np.array([2.0, 0.5, 0.0]), np.zeros(3))
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_energy_matches_link_sum(k):
+    """½ q̇ᵀMq̇ = ½ ẋᵀD̂ẋ = Σ ½ m|v_COM|² + ½ I|ω|² (COM velocities by finite differences)."""
+    q, qd = _random_states(4, 2)[k]
+    M, _, _ = rrr.joint_dynamics(q, qd, P)
+    ke = rrr.link_kinetic_energy(q, qd, PLANT.params)
+    assert abs(0.5 * qd @ M @ qd - ke) < 1e-7 * max(ke, 1.0)
+    x, xd, D, C, G = rrr.model(np.r_[q, qd], P)
+    assert abs(0.5 * xd @ D @ xd - ke) < 1e-7 * max(ke, 1.0)
+
+
+def test_jacobian_and_its_derivative_by_finite_differences():
+    for q, qd in _random_states(5, 3):
+        J = rrr.jacobian(q, P)
+        Jfd = np.column_stack([(rrr.forward_kinematics(q + H * e, P)
+                                - rrr.forward_kinematics(q - H * e, P)) / (2 * H) for e in np.eye(3)])
+        np.testing.assert_allclose(J, Jfd, atol=1e-8)
+        Jd = rrr._jacobians(q, qd, P)[7]
+        Jdfd = (rrr.jacobian(q + H * qd, P) - rrr.jacobian(q - H * qd, P)) / (2 * H)
+        np.testing.assert_allclose(Jd, Jdfd, atol=1e-7)
+
+
+def test_mdot_minus_2c_is_skew_and_coriolis_is_lagrangian():
+    for q, qd in _random_states(5, 4):
+        M, C, g = rrr.joint_dynamics(q, qd, P)
+        Md = (rrr.joint_dynamics(q + H * qd, qd, P)[0] - rrr.joint_dynamics(q - H * qd, qd, P)[0]) / (2 * H)
+        S = Md - 2 * C
+        assert np.abs(S + S.T).max() < 1e-7
+        # Lagrange: C q̇ = Ṁ q̇ − ∂(½ q̇ᵀ M q̇)/∂q
+        dT = np.array([(qd @ rrr.joint_dynamics(q + H * e, qd, P)[0] @ qd
+                        - qd @ rrr.joint_dynamics(q - H * e, qd, P)[0] @ qd) / (4 * H) for e in np.eye(3)])
+        np.testing.assert_allclose(C @ qd, Md @ qd - dT, atol=1e-7)
+        # gravity = ∂U/∂q with U = Σ m g y_COM (y up)
+        def U(qq):
+            Pj, _, E, _ = rrr.frames(qq, P)
+            return sum(9.81 * 2.0 * (Pj[i, 1] + 0.25 * E[i, 1]) for i in range(3))
+        gfd = np.array([(U(q + H * e) - U(q - H * e)) / (2 * H) for e in np.eye(3)])
+        np.testing.assert_allclose(g, gfd, atol=1e-7)
+
+
+def test_task_space_skew():
+    """Ḋ − 2Ĉ is skew in interaction coordinates too (what the region controller's V needs)."""
+    for q, qd in _random_states(4, 5):
+        s = np.r_[q, qd]
+        _, xd, D, C, _ = rrr.model(s, P)
+        sdot = rrr.deriv(s, np.zeros(3), np.zeros(3), P)
+        Dd = (rrr.model(s + H * sdot, P)[2] - rrr.model(s - H * sdot, P)[2]) / (2 * H)
+        S = Dd - 2 * C
+        assert np.abs(S + S.T).max() < 1e-6 * max(1.0, np.abs(D).max())
+
+
+def test_regressors_are_linear_in_theta():
+    """Y_d θ = M q̈_r + (½Ṁ+S) q̇_r + g and Y θ = D̂ a + Ĉ v + Ĝ on random states."""
+    rng = np.random.default_rng(6)
+    for q, qd in _random_states(6, 6):
+        qr, qrr = rng.normal(size=3), rng.normal(size=3)
+        M, C, g = rrr.joint_dynamics(q, qd, P)
+        np.testing.assert_allclose(rrr.joint_regressor(q, qd, qr, qrr, P) @ TH, M @ qrr + C @ qr + g,
+                                   atol=1e-10)
+        v, a = rng.normal(size=3), rng.normal(size=3)
+        s = np.r_[q, qd]
+        _, _, D, Cx, G = rrr.model(s, P)
+        np.testing.assert_allclose(rrr.regressor(s, v, a, P) @ TH, D @ a + Cx @ v + G,
+                                   atol=1e-8 * max(1.0, np.abs(D).max()))
+    # the model follows θ in model_p: another θ gives the other model
+    th2 = TH * 1.3
+    mp = PLANT.model_param_array(theta=th2)
+    s = np.r_[_random_states(1, 7)[0][0], np.zeros(3)]
+    v, a = np.ones(3), np.ones(3)
+    _, _, D, Cx, G = rrr.model(s, mp)
+    np.testing.assert_allclose(rrr.regressor(s, v, a, mp) @ th2, D @ a + Cx @ v + G, atol=1e-8)
+
+
+def test_actuate_limits_and_effective_force():
+    s = PLANT.state_from_joints(RRR.paper_q0_rad)
+    F = np.array([3.0, -2.0, 1.0])
+    tau, Fe = rrr.actuate(s, F, P)
+    np.testing.assert_allclose(tau, rrr.jacobian(s[:3], P).T @ F, atol=1e-12)
+    np.testing.assert_allclose(Fe, F, atol=1e-10)
+    tau, Fe = rrr.actuate(s, 1e5 * F, P)
+    assert np.abs(tau).max() == pytest.approx(PLANT.params.torque_limit_nm)
+    np.testing.assert_allclose(rrr.jacobian(s[:3], P).T @ Fe, tau, atol=1e-8)
+
+
+def test_forward_dynamics_inverts_the_model():
+    rng = np.random.default_rng(8)
+    for q, qd in _random_states(3, 8):
+        s = np.r_[q, qd]
+        tau, fh = rng.normal(size=3), rng.normal(size=3)
+        qdd = rrr.deriv(s, tau, fh, P)[3:]
+        M, C, g = rrr.joint_dynamics(q, qd, P)
+        np.testing.assert_allclose(M @ qdd + C @ qd + g, tau + rrr.jacobian(q, P).T @ fh, atol=1e-9)
+
+
+def test_contains_and_protocol():
+    assert isinstance(PLANT, Plant)
+    assert PLANT.contains(np.array([0.5, 0.5, 0.5]))
+    assert not PLANT.contains(np.array([0.0, 0.5, 1.2]))      # out of reach
+    assert not PLANT.contains(np.array([0.0, 0.9, 0.005]))    # on the joint-1 axis
+    assert not PLANT.contains(np.array([0.0, 0.5, 0.005]))    # folded (at the shoulder)
+    assert not PLANT.contains(np.array([np.nan, 0.5, 0.5]))
+
+
+@pytest.mark.parametrize("kw, match", [(dict(lengths_m=(0.5, 0.5)), "lengths_m"),
+                                       (dict(masses_kg=(-1, 2, 2)), "masses_kg"),
+                                       (dict(torque_limit_nm=0), "torque_limit_nm"),
+                                       (dict(elbow_sign=0.5), "elbow_sign")])
+def test_bad_parameters(kw, match):
+    with pytest.raises(ValueError, match=match):
+        RRRParams(**kw)
+    with pytest.raises(ValueError, match="allowed fields"):
+        RRR(nonsense=1)
+
+
+def test_mjcf_from_params_and_mujoco_agreement():
+    """Mass matrix, bias forces and the end-effector site agree with MuJoCo."""
+    mujoco = pytest.importorskip("mujoco")
+    model = PLANT.mujoco_model()
+    data = mujoco.MjData(model)
+    assert model.nu == 3 and model.actuator_ctrlrange[0, 1] == PLANT.params.torque_limit_nm
+    for q, qd in _random_states(4, 9):
+        PLANT.mujoco_reset(model, data, np.r_[q, qd])
+        Mmj = np.zeros((3, 3))
+        mujoco.mj_fullM(model, data, Mmj)
+        M, C, g = rrr.joint_dynamics(q, qd, P)
+        np.testing.assert_allclose(Mmj, M, atol=1e-9)
+        np.testing.assert_allclose(data.qfrc_bias, C @ qd + g, atol=1e-8)
+        x, _ = rrr.observe(np.r_[q, qd], P)
+        np.testing.assert_allclose(data.site_xpos[model.site("ee").id], x, atol=1e-12)
+
+@pytest.mark.parametrize("fh, tol", [((0.0, 0.0, 0.0), 1e-8), ((1.0, -2.0, 0.5), 2e-4)])
+def test_mujoco_trajectory_agreement(fh, tol):
+    """0.3 s at 1 ms with constant torques (+ hand force), analytic RK4 vs MuJoCo's RK4.
+
+    MuJoCo holds qfrc_applied = Jᵀ f_h of the step's start through its RK4 stages, the
+    analytic deriv re-evaluates Jᵀ f_h per stage: with f_h ≠ 0 they differ at O(dt).
+    """
+    mujoco = pytest.importorskip("mujoco")
+    model = PLANT.mujoco_model()
+    data = mujoco.MjData(model)
+    s = PLANT.state_from_joints(RRR.paper_q0_rad, [0.3, -0.2, 0.4])
+    u = np.array([5.0, 25.0, 8.0])
+    fh = np.array(fh)
+    PLANT.mujoco_reset(model, data, s)
+    dt = model.opt.timestep
+    for _ in range(300):
+        PLANT.mujoco_apply(model, data, u, fh)
+        mujoco.mj_step(model, data)
+        k1 = rrr.deriv(s, u, fh, P)
+        k2 = rrr.deriv(s + 0.5 * dt * k1, u, fh, P)
+        k3 = rrr.deriv(s + 0.5 * dt * k2, u, fh, P)
+        k4 = rrr.deriv(s + dt * k3, u, fh, P)
+        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    np.testing.assert_allclose(PLANT.mujoco_state(model, data), s, atol=tol)
