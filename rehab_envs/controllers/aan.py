@@ -1,0 +1,272 @@
+"""Gain-switching assist-as-needed controller (Chen et al., seed 004 §III-D–F, §IV).
+
+Works in interaction coordinates of any dimension m (the 4 joints of NTUH-ARM, the 2-D
+hand of the five-bar, the 3-D end effector of the RRR), through ``model(s, model_p)``.
+
+1. Gravity compensation of the measured human force: ``τ_hs = f_meas + G`` when the plant
+   declares ``measured_force_includes_gravity`` (NTUH-ARM: its F/T sensors carry the arm's
+   weight), else ``τ_hs = f_meas``.
+2. Reference (admittance) model, eqs 10, 21 (the "ideal motion" θ_h*):
+   ``θ̈* = (I − K_s) D⁻¹ [K_g τ_hs − C ẋ − B_ref ẋ] + K_s M_a⁻¹ τ_a`` evaluated at the
+   actual (x, ẋ) as printed, with V_h = C ẋ and F_h = B_ref ẋ (viscous part of the plant's
+   friction when it exposes ``viscous_friction``). D is the controller's model: on NTUH-ARM
+   by default the arm plus the robot's reflected inertia (``model_param_array(
+   robot_reflected=False)`` gives the paper's M_h alone). θ*, θ̇* are integrated by forward
+   Euler (§III-F, "Euler integration") and start at the measured state.
+3. AAN torque, eq 19: ``τ_a = M_a [θ̈_d + (θ_d − θ*) + 2(θ̇_d − θ̇*)]`` (M_a diagonal,
+   positive, eq 22; it cancels in eq 21 and only scales the reported τ_a). With K_s = I the
+   reference obeys ``ë₁ + 2ė₁ + e₁ = 0`` (e₁ = θ_d − θ*), the Lyapunov argument of
+   eqs 26–30: ``V_a = ½|e₁ + e₂|²`` has ``V̇_a = −2 V_a`` (tested on simulated runs).
+4. Switching, eq 24: ``k_si = 1 if θ̇_hi (θ_di − θ_hi) > 0 else 0`` — assist only while
+   the patient moves toward the trajectory point he lags behind (θ_h, θ̇_h measured). So k_s
+   is 0 whenever the patient is at or ahead of the trajectory in his direction of motion.
+   A standing patient (θ̇_h = 0) gets no assistance under the printed law; the variant
+   ``switch="desired"`` uses θ̇_d in place of θ̇_h (lagging in the *trajectory's* direction).
+   The continuous alternative multiplies by an assist weight w ∈ [0, 1]:
+   ``K_s = w · diag(k_si)`` (``switch="off"``: ``K_s = w I``, the weight in place of the
+   binary switch).
+5. Robot tracking of θ*, eqs 32–35, in interaction coordinates:
+   ``F = D (θ̈* + u) + C ẋ + G − τ_hs``, ``u = λ e_r2 + ρ sgn(λ e_r1 + e_r2)``,
+   ``e_r1 = θ* − x, e_r2 = θ̇* − ẋ``. The paper's law has λ = 1 s⁻¹ (it adds an angle and
+   a rate). Eq 32's ``−τ_int`` is the measured interaction torque; on the combined
+   arm+robot model it becomes ``−τ_hs`` (the arm's own dynamics are in D, C, G), so that
+   ``ẍ = θ̈* + u − ξ`` with ``ξ = D⁻¹ τ_dis`` (eq 34: friction, model and sensor errors).
+   With ρ > |ξ| the surface s = λe_r1 + e_r2 is reached in finite time (eqs 36–38). The
+   discontinuous sign chatters at a sampled 1 kHz loop (|Δu| = 2ρ between steps); the
+   default boundary layer replaces sgn(s) by sat(s/φ) (``phi`` > 0), which keeps |s| ≤ φ
+   once |ξ| < ρ and removes the chattering (compared in the tests); ``phi = 0`` is the pure
+   sign law.
+
+Coupling in eq 21. As printed, coordinate i takes the i-th component of the *free-arm*
+acceleration ``D⁻¹[…]`` even while other coordinates are assisted; the free arm's inertial
+coupling then turns the assisted joints' friction/Coriolis terms into spurious
+accelerations of the unassisted ones (with a relaxed patient the shoulder reference drifts
+by tenths of a radian while the elbow is assisted — tested). ``coupling="consistent"``
+instead solves, row by row, ``(1 − k_si)(D θ̈* − [K_g τ_hs − Cẋ − B ẋ])_i +
+k_si(θ̈*_i − τ_ai/m_ai) = 0``: the unassisted joints move as the free arm would *given*
+the assisted joints' accelerations (an exact partition for binary k_s; the matrix
+``(I − K_s)D + K_s`` is nonsingular for D ≻ 0). Default: the paper's form.
+
+Modes (Table III) as presets of ``assist = [K_g (m), w]`` plus the switch setting:
+``passive`` K_g = 0, K_s = I; ``active`` K_g = I, K_s = 0; ``assistive`` (amplification)
+K_g = 1.3 on the first two coordinates (the paper's k_sh = k_sv = 1.3), K_s = 0;
+``aan`` K_g = I, K_s by eq 24.
+
+Defaults *ours* (the paper gives no ρ, M_a): ρ = 10 rad/s² (m/s² on Cartesian plants: 2),
+φ = 0.02 rad/s (0.005 m/s), M_a = I. Policy action ranges: K_g ∈ [0, 3], w ∈ [0, 1].
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rehab_envs.core.linalg import mv, solve
+
+SWITCH_CODES = {"paper": 0.0, "desired": 1.0, "off": 2.0}
+MODES = ("passive", "active", "assistive", "aan", "continuous")
+
+# ctrl_p layout (m = interaction dimension):
+# [0] m  [1] lambda  [2] switch code  [3] gravity-compensate flag
+# [4:4+m] m_a  [4+m:4+2m] rho  [4+2m:4+3m] phi  [4+3m:4+4m] B_ref  [4+4m] coupling
+
+
+@njit(cache=True)
+def aan_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
+    """Eqs 10, 19, 21, 24, 32–35. ``assist = [K_g (m), w]``; ``mem = [θ* (m), θ̇* (m)]``.
+
+    (x, ẋ, D, C, G) is the controller's model at the current state (the loop evaluates
+    ``model(s, model_p)``); Y is unused (no regressor).
+    diag = [k_s (m), θ* (m), θ̇* (m), τ_a (m), s_r (m), V_a, V_r].
+    """
+    m = x.shape[0]
+    lam = ctrl_p[1]
+    switch = ctrl_p[2]
+    gc = ctrl_p[3]
+    o_ma, o_rho, o_phi, o_b = 4, 4 + m, 4 + 2 * m, 4 + 3 * m
+    w = assist[m] if assist.shape[0] > m else 1.0
+    tau_hs = np.empty(m)
+    for i in range(m):
+        tau_hs[i] = f_meas[i] + gc * G[i]
+    Cx = mv(C, xd)
+    rhs = np.empty(m)
+    for i in range(m):
+        rhs[i] = assist[i] * tau_hs[i] - Cx[i] - ctrl_p[o_b + i] * xd[i]
+    ks = np.empty(m)
+    tau_a = np.empty(m)
+    acc_ref = np.empty(m)
+    va = 0.0
+    for i in range(m):
+        th_d, thd_d, thdd_d = des[i], des[m + i], des[2 * m + i]
+        e1 = th_d - mem[i]
+        e2 = thd_d - mem[m + i]
+        va += 0.5 * (e1 + e2) * (e1 + e2)
+        tau_a[i] = ctrl_p[o_ma + i] * (thdd_d + e1 + 2.0 * e2)   # eq 19
+        if switch < 0.5:                                      # eq 24 as printed
+            on = 1.0 if xd[i] * (th_d - x[i]) > 0.0 else 0.0
+        elif switch < 1.5:                                    # lag along θ̇_d
+            on = 1.0 if thd_d * (th_d - x[i]) > 0.0 else 0.0
+        else:
+            on = 1.0
+        ks[i] = w * on
+    if ctrl_p[4 + 4 * m] < 0.5:
+        free = solve(D, rhs)                               # eq 10
+        for i in range(m):                                 # eq 21 as printed
+            acc_ref[i] = (1.0 - ks[i]) * free[i] + ks[i] * tau_a[i] / ctrl_p[o_ma + i]
+    else:
+        # consistent coupling: row i blends the free-arm equation (D θ̈* = rhs)_i and the
+        # assist equation θ̈*_i = τ_ai/m_ai with weight k_si (exact partition for k_s ∈ {0,1})
+        A = np.empty((m, m))
+        b = np.empty(m)
+        for i in range(m):
+            for j in range(m):
+                A[i, j] = (1.0 - ks[i]) * D[i, j]
+            A[i, i] += ks[i]
+            b[i] = (1.0 - ks[i]) * rhs[i] + ks[i] * tau_a[i] / ctrl_p[o_ma + i]
+        acc_ref = solve(A, b)
+    # robot tracking of the reference (eqs 32-35)
+    a_cmd = np.empty(m)
+    sr = np.empty(m)
+    vr = 0.0
+    for i in range(m):
+        er1 = mem[i] - x[i]
+        er2 = mem[m + i] - xd[i]
+        si = lam * er1 + er2
+        sr[i] = si
+        vr += 0.5 * si * si
+        phi = ctrl_p[o_phi + i]
+        if phi > 0.0:
+            sw = min(max(si / phi, -1.0), 1.0)
+        else:
+            sw = 1.0 if si > 0.0 else (-1.0 if si < 0.0 else 0.0)
+        a_cmd[i] = acc_ref[i] + lam * er2 + ctrl_p[o_rho + i] * sw
+    F = mv(D, a_cmd)
+    for i in range(m):
+        F[i] += Cx[i] + G[i] - tau_hs[i]
+    diag = np.empty(5 * m + 2)
+    for i in range(m):
+        diag[i] = ks[i]
+        diag[m + i] = mem[i]
+        diag[2 * m + i] = mem[m + i]
+        diag[3 * m + i] = tau_a[i]
+        diag[4 * m + i] = sr[i]
+    diag[5 * m] = va
+    diag[5 * m + 1] = vr
+    # forward Euler of the reference (θ* with the old θ̇*)
+    for i in range(m):
+        mem[i] += dt * mem[m + i]
+        mem[m + i] += dt * acc_ref[i]
+    return F, diag
+
+
+def mode_preset(mode: str, m: int) -> tuple[np.ndarray, str]:
+    """``(assist, switch)`` of a Table III mode for dimension m."""
+    if mode == "passive":
+        return np.concatenate([np.zeros(m), [1.0]]), "off"
+    if mode == "active":
+        return np.concatenate([np.ones(m), [0.0]]), "off"
+    if mode == "assistive":
+        kg = np.ones(m)
+        kg[:min(2, m)] = 1.3          # §V-B: k_sh = k_sv = 1.3
+        return np.concatenate([kg, [0.0]]), "off"
+    if mode == "aan":
+        return np.concatenate([np.ones(m), [1.0]]), "paper"
+    if mode == "continuous":
+        return np.concatenate([np.ones(m), [0.5]]), "off"
+    raise ValueError(f"AANController: unknown mode {mode!r}; allowed: {list(MODES)}")
+
+
+class AANController:
+    """Chen et al.'s gain-switching AAN controller behind the Controller API.
+
+    ``assist = [K_g per coordinate, assist weight w]``; ``mode`` picks the Table III preset
+    that becomes ``assist_default`` (and the switch law unless ``switch`` is given).
+    """
+
+    name = "aan"
+    control = staticmethod(aan_control)
+
+    def __init__(self, mode: str = "aan", switch: str | None = None, lam_per_s: float = 1.0,
+                 rho: float | list | None = None, phi: float | list | None = None,
+                 m_a: float | list = 1.0, ref_viscous: float | list | None = None,
+                 kg_range: tuple[float, float] = (0.0, 3.0), dim: int | None = None,
+                 coupling: str = "paper"):
+        if mode not in MODES:
+            raise ValueError(f"AANController: unknown mode {mode!r}; allowed: {list(MODES)}")
+        if switch is not None and switch not in SWITCH_CODES:
+            raise ValueError(f"AANController: switch must be one of {list(SWITCH_CODES)}, "
+                             f"got {switch!r}")
+        if coupling not in ("paper", "consistent"):
+            raise ValueError(f"AANController: coupling must be 'paper' or 'consistent', got "
+                             f"{coupling!r}")
+        self.coupling = coupling
+        if not (np.isfinite(lam_per_s) and lam_per_s > 0):
+            raise ValueError(f"AANController: lam_per_s must be > 0, got {lam_per_s}")
+        lo, hi = kg_range
+        if not (0.0 <= lo < hi and np.isfinite(hi)):
+            raise ValueError(f"AANController: kg_range must satisfy 0 <= low < high, got {kg_range}")
+        for name, v, pos in (("rho", rho, False), ("phi", phi, False), ("m_a", m_a, True),
+                             ("ref_viscous", ref_viscous, False)):
+            if v is None:
+                continue
+            a = np.asarray(v, float)
+            if not np.all(np.isfinite(a)) or np.any(a < 0) or (pos and np.any(a <= 0)):
+                raise ValueError(f"AANController: {name} must be finite and "
+                                 f"{'> 0' if pos else '>= 0'}, got {v}")
+        self.mode = mode
+        self.switch = switch
+        self.lam = float(lam_per_s)
+        self.rho, self.phi, self.m_a, self.ref_viscous = rho, phi, m_a, ref_viscous
+        self.kg_range = (float(lo), float(hi))
+        self._m = None
+        if dim is not None:
+            if int(dim) != dim or dim < 1:
+                raise ValueError(f"AANController: dim must be a positive integer, got {dim}")
+            self._bind(int(dim))
+
+    # the Controller API's per-plant attributes are fixed once the dimension is known
+    def _bind(self, m: int):
+        self._m = m
+        self.assist_names = tuple(f"K_g[{i}]" for i in range(m)) + ("assist_weight",)
+        self.assist_units = ("1",) * (m + 1)
+        self.assist_low = np.concatenate([np.full(m, self.kg_range[0]), [0.0]])
+        self.assist_high = np.concatenate([np.full(m, self.kg_range[1]), [1.0]])
+        self.assist_default = mode_preset(self.mode, m)[0]
+        self.diag_names = (tuple(f"k_s[{i}]" for i in range(m))
+                           + tuple(f"theta_ref[{i}]" for i in range(m))
+                           + tuple(f"theta_ref_dot[{i}]" for i in range(m))
+                           + tuple(f"tau_a[{i}]" for i in range(m))
+                           + tuple(f"s_r[{i}]" for i in range(m)) + ("V_a", "V_r"))
+
+    def bind(self, plant) -> "AANController":
+        """Fix the dimension-dependent attributes for ``plant`` (done by param_array too)."""
+        self._bind(plant.dim)
+        return self
+
+    def __getattr__(self, name):
+        if name in ("assist_names", "assist_units", "assist_low", "assist_high",
+                    "assist_default", "diag_names"):
+            raise AttributeError(f"AANController.{name} depends on the plant's dimension: "
+                                 "call bind(plant) or param_array(plant) first")
+        raise AttributeError(name)
+
+    def switch_law(self) -> str:
+        return self.switch if self.switch is not None else mode_preset(self.mode, 1)[1]
+
+    def param_array(self, plant) -> np.ndarray:
+        m = plant.dim
+        self._bind(m)
+        rad = getattr(plant, "coord_unit", "rad") == "rad"
+        rho = self.rho if self.rho is not None else (50.0 if rad else 5.0)
+        phi = self.phi if self.phi is not None else (0.1 if rad else 0.01)
+        if self.ref_viscous is not None:
+            b = self.ref_viscous
+        else:
+            b = getattr(plant, "viscous_friction", 0.0)
+        vec = [np.broadcast_to(np.asarray(v, float), (m,)) for v in (self.m_a, rho, phi, b)]
+        gc = 1.0 if getattr(plant, "measured_force_includes_gravity", False) else 0.0
+        head = [float(m), self.lam, SWITCH_CODES[self.switch_law()], gc]
+        return np.concatenate([head] + vec + [[1.0 if self.coupling == "consistent" else 0.0]])
+
+    def initial_memory(self, plant, s0) -> np.ndarray:
+        x, xd = plant.kernels.observe(np.asarray(s0, float), plant.param_array())
+        return np.concatenate([x, xd])
