@@ -54,6 +54,7 @@ package's sources, so an edit to any kernel yields a fresh module.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import os
@@ -75,7 +76,8 @@ class LogLayout:
     n_cdiag: int
     n_pdiag: int
 
-    def _off(self):
+    @functools.cached_property
+    def _layout(self):
         m = self.m
         names = [("t", 1), ("x", m), ("xdot", m), ("x_des", m), ("xdot_des", m),
                  ("xddot_des", m), ("f_h", m), ("f_meas", m), ("F_cmd", m), ("F_eff", m),
@@ -88,10 +90,10 @@ class LogLayout:
 
     @property
     def width(self) -> int:
-        return self._off()[1]
+        return self._layout[1]
 
     def slices(self) -> dict[str, slice]:
-        return self._off()[0]
+        return self._layout[0]
 
     def split(self, log: np.ndarray) -> dict[str, np.ndarray]:
         """Named views of a log block (rows = steps); ``t`` is 1-D."""

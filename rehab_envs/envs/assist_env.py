@@ -350,8 +350,9 @@ class AssistEnv(gym.Env):
                               [np.sin(ph), np.cos(ph), self._t / self.task.duration_s,
                                self._last["rms_error"], self._last["patient_power"],
                                self._last["robot_power"]]])
-        obs = np.clip(np.nan_to_num(obs, nan=0.0), -OBS_LIMIT, OBS_LIMIT)
-        return obs.astype(np.float32)
+        if not np.all(np.isfinite(obs)):
+            obs = np.nan_to_num(obs, nan=0.0)
+        return np.clip(obs, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
 
     # -- rendering ------------------------------------------------------------------------
     def render(self):

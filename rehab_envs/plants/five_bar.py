@@ -403,6 +403,21 @@ def theta(params: FiveBarParams, exclude_human: bool = False) -> np.ndarray:
     return np.array(out)
 
 
+@njit(cache=True)
+def workspace_contains(x, y, p, margin):
+    """Each branch's reach ``|l_a − l_b| + margin < r < l_a + l_b − margin`` and J_r regular."""
+    for i in range(3):
+        ka, kb = _BRANCH_LINKS[i]
+        la = p[_P_LINK + 4 * ka]
+        lb = p[_P_LINK + 4 * kb]
+        r = np.hypot(x - p[_P_BASE + 2 * i], y - p[_P_BASE + 2 * i + 1])
+        if not (abs(la - lb) + margin < r < la + lb - margin):
+            return False
+    J = _robot_jacobian(x, y, p)
+    det = J[0] * J[3] - J[1] * J[2]
+    return np.isfinite(det) and abs(det) > 1e-4
+
+
 # ---- reference (slow, plain numpy) quantities used by tests and rendering ---------------
 
 def joint_angles(X: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -476,15 +491,7 @@ class FiveBar:
     def contains(self, x) -> bool:
         """Every branch reaches X with a margin from stretched/folded, and J_r is regular."""
         x = np.asarray(x, float)
-        p = self._p
-        margin = self.params.min_branch_margin_m
-        for i, (ka, kb) in enumerate(_BRANCH_LINKS):
-            la, lb = p[_P_LINK + 4 * ka], p[_P_LINK + 4 * kb]
-            r = np.hypot(*(x - p[_P_BASE + 2 * i:_P_BASE + 2 * i + 2]))
-            if not (abs(la - lb) + margin < r < la + lb - margin):
-                return False
-        Jr = robot_jacobian(x, p)
-        return bool(np.all(np.isfinite(Jr)) and abs(np.linalg.det(Jr)) > 1e-4)
+        return bool(workspace_contains(x[0], x[1], self._p, self.params.min_branch_margin_m))
 
     # -- MuJoCo backend --
     def mjcf(self) -> str:
