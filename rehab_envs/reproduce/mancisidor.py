@@ -1,0 +1,387 @@
+"""Reproduce Mancisidor et al. (seed 001) §5 in simulation: the four validation tests.
+
+The paper validates its models on the real UHP against an inclinometer and an ATI MINI40
+force sensor. Here the "real robot" is the simulated plant of :mod:`rehab_envs.plants.uhp`
+and the sensors are simulated with noise *(ours)*: encoders σ = 0.2 mrad, potentiometers
+σ = 0.1 mm, force sensor σ = 0.1 N; the inclinometer (the reference for P_Cn) is taken as
+exact. The estimators are the paper's (eqs 5-9, 15, 19, 23, 27, 29, 52) as implemented in
+the plant module, run offline on the logged sensor data with velocities/accelerations from
+central differences over ±10 ms *(ours)*.
+
+Tests (5 s sinusoids, as in §5; amplitudes, user models and durations are *ours*: the paper
+does not give them):
+
+1. motors track ``q_m1 = q_m0 + 0.5 sin(2πt/5)``, ``q_m2 = q_m0 + 0.35 sin(2πt/5)``, no external
+   force → P_Cn from q_m, n_SA, n_SB vs the true P_Cn (Fig. 15); the motion amplification.
+2. pantograph locked at P_Tr = 0, motors as in test 1 → F_SA, F_SB from the motor torques
+   and encoder (eqs 19, 23) vs from the potentiometers (F = k n) (Fig. 16).
+3. motors locked, the user moves P_Cn round a 55 mm-radius circle (5 s) with a PD hand
+   (1500 N/m, 50 N s/m) → F_Tr from the springs (eq 27) vs from the force sensor and the
+   pantograph dynamics (eq 52) (Fig. 17); the force transmission ratio.
+4. motors as in test 1 with amplitude 0.3 rad while the user holds the origin (PD hand
+   1000 N/m, 40 N s/m) → P_Cn (Fig. 18) and F_Tr both ways (Fig. 19).
+
+The paper's errors are measured on hardware (cable stretch, backlash, sensor offsets,
+unmodelled friction); the simulation contains only sensor noise, the estimators' own
+approximations (eq 27's geometric directions, quasi-static motor friction at velocity
+reversals, differentiated signals) — so the simulated errors are upper-bounded by, and far
+below, the printed ones. Those rows use the printed bound as ``paper_value`` with
+``abs_tol`` equal to it (status ``reproduced`` = within the paper's error budget).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from rehab_envs.plants import uhp as U
+from rehab_envs.reproduce.common import Row
+
+PAPER = "mancisidor"
+PERIOD_S = 5.0
+DURATION_S = 10.0
+DT_S = 1e-3
+FORCE_SIGMA_N = 0.1         # ATI MINI40 reading noise *(ours)*
+DIFF_HALF_WINDOW = 10       # samples (±10 ms)
+
+
+@njit(cache=True)
+def _simulate(s0, p, n, dt, mode, amp, user_k, user_b, user_r, period):
+    """mode 0: motors track sinusoids, no user; 1: motors locked, user follows a circle;
+    2: motors track sinusoids, user holds the origin. Returns states, u, f_h (n rows)."""
+    S = np.zeros((n, 8))
+    Uu = np.zeros((n, 4))
+    F = np.zeros((n, 2))
+    s = s0.copy()
+    q0 = s0[0:2].copy()
+    w = 2.0 * np.pi / period
+    qd = np.empty(2)
+    fh = np.zeros(2)
+    for k in range(n):
+        t = k * dt
+        x, xd = U.observe(s, p)
+        if mode == 1:
+            u = np.zeros(4)
+            xd0, xd1 = user_r * (np.cos(w * t) - 1.0), user_r * np.sin(w * t)
+            vd0, vd1 = -user_r * w * np.sin(w * t), user_r * w * np.cos(w * t)
+            fh[0] = user_k * (xd0 - x[0]) + user_b * (vd0 - xd[0])
+            fh[1] = user_k * (xd1 - x[1]) + user_b * (vd1 - xd[1])
+        else:
+            qd[0] = q0[0] + amp * np.sin(w * t)
+            qd[1] = q0[1] + 0.7 * amp * np.sin(w * t)
+            u = U.motor_hold(s, qd, p)
+            if mode == 2:
+                fh[0] = -user_k * x[0] - user_b * xd[0]
+                fh[1] = -user_k * x[1] - user_b * xd[1]
+            else:
+                fh[0] = 0.0
+                fh[1] = 0.0
+        S[k] = s
+        Uu[k] = u
+        F[k] = fh
+        k1 = U.deriv(s, u, fh, p)
+        k2 = U.deriv(s + 0.5 * dt * k1, u, fh, p)
+        k3 = U.deriv(s + 0.5 * dt * k2, u, fh, p)
+        k4 = U.deriv(s + dt * k3, u, fh, p)
+        s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return S, Uu, F
+
+
+@njit(cache=True)
+def _sea_response(s0, p, n, dt, amp, freq):
+    """Contact force F_eff (x) of the SEA loop tracking ``amp sin(2π f t)`` (pantograph locked)."""
+    s = s0.copy()
+    out = np.zeros(n)
+    G = U.model(s, p)[4]
+    F = np.zeros(2)
+    zero = np.zeros(2)
+    for k in range(n):
+        F[0] = G[0] + amp * np.sin(2.0 * np.pi * freq * k * dt)
+        F[1] = G[1]
+        u, Fe = U.actuate(s, F, p)
+        out[k] = Fe[0] - G[0]
+        k1 = U.deriv(s, u, zero, p)
+        k2 = U.deriv(s + 0.5 * dt * k1, u, zero, p)
+        k3 = U.deriv(s + 0.5 * dt * k2, u, zero, p)
+        k4 = U.deriv(s + dt * k3, u, zero, p)
+        s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return out
+
+
+def sea_frequency_response(freqs_hz, amp_n=10.0, plant=None):
+    """Gain |F_eff/F_cmd| of the inner SEA force loop at each frequency (pantograph locked)."""
+    plant = plant or U.UHP(lock_pantograph=True)
+    p = plant.param_array()
+    s0 = plant.initial_state(np.zeros(2), np.zeros(2))
+    gains = []
+    for f in freqs_hz:
+        n = int(round(max(1.0, 6.0 / f) / DT_S))
+        y = _sea_response(s0, p, n, DT_S, amp_n, f)
+        tt = np.arange(n) * DT_S
+        m = tt >= tt[-1] / 2
+        c = 2 * np.mean(y[m] * np.exp(-2j * np.pi * f * tt[m]))
+        gains.append(abs(c) / amp_n)
+    return np.array(gains)
+
+
+def _diff(y, dt, h=DIFF_HALF_WINDOW):
+    """Central difference over ±h samples (one-sided at the ends), along axis 0."""
+    out = np.empty_like(y)
+    out[h:-h] = (y[2 * h:] - y[:-2 * h]) / (2 * h * dt)
+    out[:h] = out[h]
+    out[-h:] = out[-h - 1]
+    return out
+
+
+def _sensors(S, p, rng):
+    """Encoder and potentiometer readings with the plant's noise σ (UHPParams defaults)."""
+    noise = rng.standard_normal((S.shape[0], 4))
+    qm = np.zeros((S.shape[0], 2))
+    nA = np.zeros(S.shape[0])
+    nB = np.zeros(S.shape[0])
+    for k in range(S.shape[0]):
+        q, a, b = U.sensors(S[k], p, noise[k])
+        qm[k], nA[k], nB[k] = q, a, b
+    return qm, nA, nB
+
+
+def _contact_estimates(S, p, qm, nA, nB):
+    """(true P_Cn (n, 2), estimated P_Cn (n, 2), estimated P_Tr (n, 3))."""
+    n = S.shape[0]
+    true = np.zeros((n, 2))
+    est = np.zeros((n, 2))
+    ptr = np.zeros((n, 3))
+    for k in range(n):
+        true[k] = U.observe(S[k], p)[0]
+        P = U.estimate_ptr(qm[k], nA[k], nB[k], p)
+        ptr[k] = P
+        est[k] = U.contact_point(P, p)[:2]
+    return true, est, ptr
+
+
+def _ftr_two_ways(S, p, qm, nA, nB, ptr, f_meas):
+    """Generalized transmission force on (x_Tr, y_Tr): from the springs (eq 27, estimated
+    P_Tr) and from the force sensor + pantograph dynamics (eq 52, inclinometer kinematics)."""
+    n = S.shape[0]
+    k_a = U.amplification(p)
+    q = S[:, 2:4]
+    qd = _diff(q, DT_S)
+    qdd = _diff(qd, DT_S)
+    spring = np.zeros((n, 2))
+    dyn = np.zeros((n, 2))
+    for k in range(n):
+        F = U.estimate_ftr(ptr[k], qm[k], nA[k], nB[k], p)
+        J = U._jtr(ptr[k, 0], ptr[k, 1], p)
+        spring[k] = J.T @ F
+        s = np.zeros(8)
+        s[2:4] = q[k]
+        s[6:8] = qd[k]
+        Mq, Cq, Gq = U.joint_space_model(s, p)
+        dyn[k] = Mq @ qdd[k] + Cq @ qd[k] + Gq + k_a * f_meas[k]
+    return spring, dyn
+
+
+def _spring_forces_two_ways(S, Uu, p, qm, nA, nB):
+    """Test 2: F_SA, F_SB from the potentiometers (k n) and from the motors (eqs 19, 23)."""
+    k = p[U._P_K]
+    r1 = p[U._P_RP1]
+    l0 = p[U._P_L0:U._P_L0 + 4]
+    pot = np.c_[k * nA, k * nB]
+    w = _diff(qm, DT_S)
+    a = _diff(w, DT_S)
+    mot = np.zeros_like(pot)
+    for j in range(2):
+        I, B, Fc, beta = (p[U._P_IM + j], p[U._P_BM + j], p[U._P_FC + j], p[U._P_BETA + j])
+        tau = Uu[:, j]
+        tau_s = tau - I * a[:, j] - B * w[:, j] - Fc * np.tanh(beta * w[:, j])   # eq 19
+        # eq 23 (sign-corrected) with P_Tr locked at 0: τ_S = r k (l0_up − l0_low + 2 n_up)
+        # (the sqrt factor of eq 23 is 1 at β = δ = 0)
+        lo_up, lo_low = (l0[0], l0[2]) if j == 0 else (l0[1], l0[3])
+        mot[:, j] = k * 0.5 * (tau_s / (r1 * k) - lo_up + lo_low)
+    return pot, mot
+
+
+def _err_stats(a, b, skip):
+    e = np.linalg.norm(a[skip:] - b[skip:], axis=1)
+    return float(e.mean()), float(e.max())
+
+
+def run(out_dir: Path, duration_s: float = DURATION_S) -> list[Row]:
+    """All rows and Figs. 15-19; ``duration_s`` (default two 5 s periods) shortens the
+    four tests for smoke tests."""
+    if not (np.isfinite(duration_s) and duration_s >= 1.0):
+        raise ValueError(f"mancisidor.run: duration_s must be >= 1 s, got {duration_s}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(2017)
+    rows: list[Row] = []
+    n = int(round(duration_s / DT_S))
+    skip = int(0.5 / DT_S)       # start-up transient of the motor tracking
+    plant = U.UHP()
+    p = plant.param_array()
+    pp = plant.params
+    k_a = pp.amplification
+    t = np.arange(n) * DT_S
+
+    # ---- geometry / parameter consequences ------------------------------------------
+    rows.append(Row(PAPER, "amplification (l4+d1+l7)/l3 at d1=0 (eq 29)", 3.2, k_a, "1",
+                    rel_tol=0.01, note="0.58/0.18 = 3.222; the paper rounds to 3.2."))
+    rows.append(Row(PAPER, "spring force range k * travel", 120.0,
+                    pp.spring_k_n_per_m * pp.spring_travel_m, "N", rel_tol=1e-9))
+    rows.append(Row(PAPER, "contact force limit = 400 N/m * 150 mm", 60.0,
+                    U.CONTACT_IMPEDANCE_LIMIT_N_PER_M * U.WORKSPACE_RADIUS_M, "N", rel_tol=1e-9))
+    rows.append(Row(PAPER, "F_Tr range = k_a * 60 N", 192.0, k_a * 60.0, "N", rel_tol=0.01,
+                    note="With the unrounded k_a = 3.222 the range is ±193.3 N."))
+    defl = k_a * 60.0 / (2 * pp.spring_k_n_per_m)
+    rows.append(Row(PAPER, "spring extension for 60 N at P_Cn (both antagonists taut)", None,
+                    defl * 1e3, "mm",
+                    note="k_a·60 N shared by two 4000 N/m springs: 24.2 mm, inside the ±30 mm "
+                         "travel, and below every pretension l_0i (31-38 mm), so no cable slackens "
+                         "in the safe force range — consistent with reading l_0i as pretension."))
+    s_lock = plant.initial_state(np.zeros(2), np.zeros(2))
+    Mq, Cq, Gq = U.joint_space_model(s_lock, p)
+    h = 1e-5
+    Kq = np.zeros((2, 2))
+    for c in range(2):
+        sp, sm = s_lock.copy(), s_lock.copy()
+        sp[2 + c] += h
+        sm[2 + c] -= h
+        Kq[:, c] = -((U.spring_forces(sp, p)[2] - U.gravity_q(sp[2], sp[3], p))
+                     - (U.spring_forces(sm, p)[2] - U.gravity_q(sm[2], sm[3], p))) / (2 * h)
+    K_contact = np.linalg.eigvalsh(0.5 * (Kq + Kq.T)) / k_a ** 2
+    rows.append(Row(PAPER, "contact stiffness, motors locked (min eig)", 400.0,
+                    float(K_contact.min()), "N/m", rel_tol=0.05,
+                    note="Springs (2 × 4000 N/m per axis, seen through k_a²) minus the inverted-"
+                         "pendulum gravity term. The paper's 400 N/m is a safety limit on the "
+                         "rendered impedance, not a property of the hardware: with the motors "
+                         "locked the UHP is ~1.8x stiffer, so the controller must soften it."))
+
+    # ---- inner SEA force loop (ours; the paper gives no controller) ----------------------
+    freqs = np.array([1.0, 5.0, 8.0, 10.0, 12.0, 14.0, 16.0, 20.0, 30.0])
+    gains = sea_frequency_response(freqs)
+    below = np.flatnonzero(gains < 1 / np.sqrt(2))
+    f_bw = float("nan")
+    if below.size and below[0] > 0:
+        i = below[0]
+        f_bw = float(np.interp(1 / np.sqrt(2), [gains[i], gains[i - 1]], [freqs[i], freqs[i - 1]]))
+    rows.append(Row(PAPER, "SEA force loop -3 dB bandwidth at P_Cn (10 N, locked pantograph)", None,
+                    f_bw, "Hz",
+                    note=f"Ours: {pp.sea_bandwidth_hz:g} Hz critically damped motor-angle loop with "
+                         "spring-torque feed-forward and eq-19 friction compensation; a linear "
+                         "critically damped loop would give 0.64·f_n. Gains at "
+                         + ", ".join(f"{f:g} Hz: {g:.2f}" for f, g in zip(freqs, gains))))
+
+    # ---- test 1: motors sinusoidal, no external force (Fig. 15) --------------------------
+    s0 = plant.initial_state(np.zeros(2), np.zeros(2))
+    S1, U1, F1 = _simulate(s0, p, n, DT_S, 0, 0.5, 0.0, 0.0, 0.0, PERIOD_S)
+    qm, nA, nB = _sensors(S1, p, rng)
+    true1, est1, ptr1 = _contact_estimates(S1, p, qm, nA, nB)
+    mean1, max1 = _err_stats(true1, est1, skip)
+    amp_sim = float(np.ptp(true1[skip:, 0]) / np.ptp(S1[skip:, 2]))
+    rows.append(Row(PAPER, "test 1: motion amplification ptp(x_Cn)/ptp(x_Tr)", 3.2, amp_sim, "1",
+                    rel_tol=0.01, note="From the simulated trajectory; equals k_a exactly "
+                                       "because eq 29 is linear in (x_Tr, y_Tr)."))
+    rows.append(Row(PAPER, "test 1: mean P_Cn estimation error", 3.0, mean1 * 1e3, "mm",
+                    rel_tol=0.0, abs_tol=3.0,
+                    note="Paper: < 3 mm on hardware (bound). Simulation: sensor noise only."))
+    rows.append(Row(PAPER, "test 1: max P_Cn estimation error", 6.0, max1 * 1e3, "mm",
+                    rel_tol=0.0, abs_tol=6.0))
+    rows.append(Row(PAPER, "test 1: P_Cn motion range (max |P_Cn|)", None,
+                    float(np.linalg.norm(true1, axis=1).max() * 1e3), "mm"))
+
+    # ---- test 2: pantograph locked, motors sinusoidal (Fig. 16) --------------------------
+    p2 = U.UHP(lock_pantograph=True).param_array()
+    s0 = np.zeros(8)
+    s0[0:2] = plant.equilibrium_motor_angles(np.zeros(2))
+    S2, U2, _ = _simulate(s0, p2, n, DT_S, 0, 0.5, 0.0, 0.0, 0.0, PERIOD_S)
+    qm2, nA2, nB2 = _sensors(S2, p2, rng)
+    pot2, mot2 = _spring_forces_two_ways(S2, U2, p2, qm2, nA2, nB2)
+    e2 = np.abs(pot2[skip:] - mot2[skip:])
+    rows.append(Row(PAPER, "test 2: mean |F_S| error (motor model vs potentiometer)", 2.0,
+                    float(e2.mean()), "N", rel_tol=0.0, abs_tol=2.0,
+                    note="Errors concentrate at velocity reversals, where eq 19's tanh friction "
+                         "(β ≈ 4200 s/rad) is evaluated at a differentiated, noisy encoder rate "
+                         "while the motor is momentarily stuck (static friction)."))
+    rows.append(Row(PAPER, "test 2: spring force amplitude max |F_SA|", None,
+                    float(np.abs(pot2[:, 0]).max()), "N"))
+
+    # ---- test 3: motors locked, user moves (Fig. 17) --------------------------------------
+    p3 = U.UHP(lock_motors=True).param_array()
+    s0 = plant.initial_state(np.zeros(2), np.zeros(2))
+    S3, U3, F3 = _simulate(s0, p3, n, DT_S, 1, 0.0, 1500.0, 50.0, 0.055, PERIOD_S)
+    qm3, nA3, nB3 = _sensors(S3, p3, rng)
+    _, _, ptr3 = _contact_estimates(S3, p3, qm3, nA3, nB3)
+    fmeas3 = F3 + FORCE_SIGMA_N * rng.standard_normal(F3.shape)
+    spr3, dyn3 = _ftr_two_ways(S3, p3, qm3, nA3, nB3, ptr3, fmeas3)
+    mean3, max3 = _err_stats(spr3, dyn3, skip)
+    ratio3 = float(np.ptp(spr3[skip:, 0]) / np.ptp(F3[skip:, 0]))
+    rows.append(Row(PAPER, "test 3: F_Tr/F_Cn range ratio (x)", 3.2, ratio3, "1", rel_tol=0.05,
+                    note="Range of the springs' generalized force on P_Tr over the range of the "
+                         "user's force. Statically Q_s = G_q + k_a F_Cn: the spring force also "
+                         "carries the inverted-pendulum gravity load G_q, which grows with the "
+                         "displacement and so widens the F_Tr range beyond k_a (3.22) — the "
+                         "printed 3.2 is the kinematic ratio, not what the springs see."))
+    rows.append(Row(PAPER, "test 3: mean F_Tr error (springs vs sensor+dynamics)", 5.0, mean3, "N",
+                    rel_tol=0.0, abs_tol=5.0))
+    rows.append(Row(PAPER, "test 3: max F_Tr error / 192 N", 10.0, max3 / 192.0 * 100, "%",
+                    rel_tol=0.0, abs_tol=10.0))
+    rows.append(Row(PAPER, "test 3: peak contact force |F_Cn|", None,
+                    float(np.linalg.norm(F3, axis=1).max()), "N"))
+    n3 = np.array([U.spring_forces(s, p3)[0] for s in S3])
+    rows.append(Row(PAPER, "test 3: max |spring extension|", None, float(np.abs(n3).max() * 1e3),
+                    "mm", note="Must stay within the ±30 mm travel."))
+
+    # ---- test 4: whole system, user holds the origin (Figs. 18-19) ------------------------
+    S4, U4, F4 = _simulate(plant.initial_state(np.zeros(2), np.zeros(2)), p, n, DT_S, 2, 0.3,
+                           1000.0, 40.0, 0.0, PERIOD_S)
+    qm4, nA4, nB4 = _sensors(S4, p, rng)
+    true4, est4, ptr4 = _contact_estimates(S4, p, qm4, nA4, nB4)
+    mean4, max4 = _err_stats(true4, est4, skip)
+    fmeas4 = F4 + FORCE_SIGMA_N * rng.standard_normal(F4.shape)
+    spr4, dyn4 = _ftr_two_ways(S4, p, qm4, nA4, nB4, ptr4, fmeas4)
+    fmean4, fmax4 = _err_stats(spr4, dyn4, skip)
+    rows.append(Row(PAPER, "test 4: mean P_Cn estimation error", 3.0, mean4 * 1e3, "mm",
+                    rel_tol=0.0, abs_tol=3.0))
+    rows.append(Row(PAPER, "test 4: max P_Cn estimation error", 10.0, max4 * 1e3, "mm",
+                    rel_tol=0.0, abs_tol=10.0))
+    rows.append(Row(PAPER, "test 4: mean F_Tr error / 192 N", 10.0, fmean4 / 192.0 * 100, "%",
+                    rel_tol=0.0, abs_tol=10.0))
+    rows.append(Row(PAPER, "test 4: peak contact force |F_Cn|", None,
+                    float(np.linalg.norm(F4, axis=1).max()), "N"))
+
+    # ---- figures like Figs. 15-19 ---------------------------------------------------------
+    def fig(name, series, ylabel):
+        f, axs = plt.subplots(len(series), 1, figsize=(7, 2.4 * len(series)), sharex=True)
+        for ax, (title, curves) in zip(np.atleast_1d(axs), series):
+            for y, lab, st in curves:
+                ax.plot(t[::4], y[::4], st, label=lab, lw=1.0)   # 250 Hz is plenty to plot
+            ax.set_title(title, fontsize=9)
+            ax.set_ylabel(ylabel)
+            ax.legend(fontsize=7, loc="upper right")
+        np.atleast_1d(axs)[-1].set_xlabel("t [s]")
+        f.tight_layout()
+        f.savefig(out_dir / name, dpi=90)
+        plt.close(f)
+
+    fig("fig15_kinematics.png", [(f"test 1: {c}_Cn", [(true1[:, i] * 1e3, "true", "k-"),
+                                                       (est1[:, i] * 1e3, "estimated", "r--")])
+                                 for i, c in enumerate("xy")], "mm")
+    fig("fig16_sea_forces.png", [(f"test 2: F_S{c}", [(pot2[:, i], "k n (potentiometer)", "k-"),
+                                                      (mot2[:, i], "motor model eqs 19/23", "r--")])
+                                 for i, c in enumerate("AB")], "N")
+    fig("fig17_pantograph_forces.png", [(f"test 3: F_Tr,{c}", [(spr3[:, i], "springs eq 27", "k-"),
+                                                               (dyn3[:, i], "sensor + eq 52", "r--")])
+                                        for i, c in enumerate("xy")], "N")
+    fig("fig18_whole_kinematics.png", [(f"test 4: {c}_Cn", [(true4[:, i] * 1e3, "true", "k-"),
+                                                             (est4[:, i] * 1e3, "estimated", "r--")])
+                                       for i, c in enumerate("xy")], "mm")
+    fig("fig19_whole_forces.png", [(f"test 4: F_Tr,{c}", [(spr4[:, i], "springs eq 27", "k-"),
+                                                          (dyn4[:, i], "sensor + eq 52", "r--")])
+                                   for i, c in enumerate("xy")], "N")
+    return rows
