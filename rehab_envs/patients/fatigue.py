@@ -49,22 +49,24 @@ REST_TARGET_LOAD = 0.01
 
 
 @njit(cache=True)
+def three_cc_r_1d(ma, mr, mf, tl, F, R, r, LD, LR, rest_tl, dt):
+    """One Euler step of one muscle group; returns (M_A, M_R, M_F)."""
+    if ma < tl:
+        if mr > tl - ma:
+            c = LD * (tl - ma)
+        else:
+            c = LD * mr
+    else:
+        c = LR * (tl - ma)
+    re = r * R if tl < rest_tl else R
+    fa = F * ma
+    rf = re * mf
+    return ma + dt * (c - fa), mr + dt * (-c + rf), mf + dt * (fa - rf)
+
+
+@njit(cache=True)
 def three_cc_r_step(MA, MR, MF, TL, F, R, r, LD, LR, rest_tl, dt):
     """Advance all coordinates' compartments by one Euler step (in place)."""
-    m = MA.shape[0]
-    for i in range(m):
-        tl = TL[i]
-        ma, mr, mf = MA[i], MR[i], MF[i]
-        if ma < tl:
-            if mr > tl - ma:
-                c = LD * (tl - ma)
-            else:
-                c = LD * mr
-        else:
-            c = LR * (tl - ma)
-        re = r * R if tl < rest_tl else R
-        fa = F * ma
-        rf = re * mf
-        MA[i] = ma + dt * (c - fa)
-        MR[i] = mr + dt * (-c + rf)
-        MF[i] = mf + dt * (fa - rf)
+    for i in range(MA.shape[0]):
+        MA[i], MR[i], MF[i] = three_cc_r_1d(MA[i], MR[i], MF[i], TL[i], F, R, r, LD, LR,
+                                            rest_tl, dt)

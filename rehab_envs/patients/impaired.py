@@ -22,97 +22,114 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.patients import layout as L
-from rehab_envs.patients.fatigue import L_D_PER_S, L_R_PER_S, REST_TARGET_LOAD, three_cc_r_step
+from rehab_envs.patients.fatigue import L_D_PER_S, L_R_PER_S, REST_TARGET_LOAD, three_cc_r_1d
 from rehab_envs.patients.layout import MS, MV, N_DIAG, N_MS, N_MV, N_PS, D, S, V
 from rehab_envs.patients.params import UNIT_LABEL, UNIT_SCALE, PatientParams
 from rehab_envs.patients.slacking import effort_update
-from rehab_envs.patients.spasticity import spastic_force
-from rehab_envs.patients.tremor import tremor_force
-from rehab_envs.patients.voluntary import (buffer_length, intent_force, motor_noise,
-                                           perceive_delayed, saturate)
+from rehab_envs.patients.spasticity import spastic_1d, spastic_factors
+from rehab_envs.patients.tremor import tremor_1d
+from rehab_envs.patients.voluntary import (buffer_length, clip_1d, delay_index, intent_1d,
+                                           ou_factors)
 from rehab_envs.patients.wrong_intent import wrong_intent_update
 
 
 @njit(cache=True)
-def _blk(a, base, k, m):
-    """View of vector field ``k`` (length m) of a layout whose scalars end at ``base``."""
-    return a[base + k * m:base + (k + 1) * m]
-
-
-@njit(cache=True)
 def impaired_force(t, x, xdot, des, F_robot, pat_p, mem, noise, dt):
-    """The patient kernel (ABI of :mod:`rehab_envs.core.kernel`)."""
+    """The patient kernel (ABI of :mod:`rehab_envs.core.kernel`).
+
+    One pass over the coordinates with the condition modules' scalar cores, so the only
+    allocations per step are the two outputs (this runs 1,000 times per simulated second).
+    """
     m = x.shape[0]
     p = pat_p
+    # vector-field offsets (layout.py): pat_p and mem
+    o_cap, o_mass = N_PS + V.capacity * m, N_PS + V.mass * m
+    o_tamp, o_sg = N_PS + V.tremor_amp * m, N_PS + V.spastic_gain * m
+    o_cf = N_PS + V.catch_force * m
+    o_wi = N_MS + MV.wi_vec * m
+    o_noise, o_phase = N_MS + MV.noise * m, N_MS + MV.phase * m
+    o_refl, o_catch, o_above = N_MS + MV.reflex * m, N_MS + MV.catch * m, N_MS + MV.above * m
+    o_ma, o_mr, o_mf = N_MS + MV.MA * m, N_MS + MV.MR * m, N_MS + MV.MF * m
+    o_buf = N_MS + N_MV * m
 
-    x_d = des[0:m]
-    xd_d = des[m:2 * m]
-    xdd_d = des[2 * m:3 * m]
-    xi_motor = noise[0:m]
-    xi_tremor = noise[m:2 * m]
-    xi_dir = noise[2 * m:3 * m]
-    xi_u = noise[3 * m]
-
-    # wrong intent -> the target the patient pushes toward
-    wi_vec = _blk(mem, N_MS, MV.wi_vec, m)
-    on = wrong_intent_update(mem[MS.wi_on], wi_vec, xi_u, xi_dir, xd_d, p[S.wi_rate],
+    # wrong intent: switch episodes, at onset draw the offset (noise[2m:3m], noise[3m])
+    on = wrong_intent_update(mem[MS.wi_on], mem[o_wi:o_wi + m], noise[3 * m],
+                             noise[2 * m:3 * m], des[m:2 * m], p[S.wi_rate],
                              p[S.wi_duration_s], p[S.wi_offset], dt)
     mem[MS.wi_on] = on
-    e = x_d + wi_vec - x
-    ed = xd_d - xdot
 
-    # reaction delay
+    # per-step constants of the condition modules
     buf_len = int(p[S.buf_len])
-    buf = mem[N_MS + N_MV * m:N_MS + N_MV * m + 2 * m * buf_len]
-    e_del, ed_del, head = perceive_delayed(e, ed, buf, int(mem[MS.head]), buf_len,
-                                           p[S.delay_s], dt)
-    mem[MS.head] = head
-
-    # voluntary intent scaled by effort
+    head = int(mem[MS.head])
+    r_row, nxt = delay_index(head, buf_len, p[S.delay_s], dt)
+    mem[MS.head] = nxt
     effort = mem[MS.effort]
-    f_int = effort * intent_force(e, ed, e_del, ed_del, xdd_d, _blk(p, N_PS, V.mass, m),
-                                  p[S.w_intrinsic], p[S.w_feedback], p[S.damping_ratio],
-                                  p[S.ff_gain])
+    w_i, w_v, zeta, ffg = p[S.w_intrinsic], p[S.w_feedback], p[S.damping_ratio], p[S.ff_gain]
+    a_n, b_n = ou_factors(p[S.noise_tau_s], dt)
+    sigma_n = p[S.noise_frac]
+    dphase = 2.0 * np.pi * p[S.tremor_freq_hz] * dt
+    sigma_ph = np.sqrt(2.0 * p[S.tremor_diffusion] * dt)
+    a_r, a_c = spastic_factors(p[S.spastic_tau_s], p[S.catch_tau_s], dt)
+    v_th = p[S.spastic_threshold]
 
-    # fatigue: target load -> 3CC-r -> residual capacity
-    cap = _blk(p, N_PS, V.capacity, m)
-    TL = np.zeros(m)
+    f_h = np.empty(m)
+    e2 = fv2 = ft2 = fs2 = mf_sum = tl_sum = pw = pw_vol = 0.0
     for i in range(m):
-        if cap[i] > 0.0:
-            TL[i] = min(abs(f_int[i]) / cap[i], 1.0)
-    MF = _blk(mem, N_MS, MV.MF, m)
-    three_cc_r_step(_blk(mem, N_MS, MV.MA, m), _blk(mem, N_MS, MV.MR, m), MF, TL,
-                    p[S.fatigue_F], p[S.fatigue_R], p[S.fatigue_r], p[S.fatigue_LD],
-                    p[S.fatigue_LR], p[S.fatigue_rest_tl], dt)
-    noisy = motor_noise(f_int, _blk(mem, N_MS, MV.noise, m), xi_motor, p[S.noise_frac],
-                        p[S.noise_tau_s], dt)
-    f_vol = saturate(noisy, cap * (1.0 - MF))
+        # voluntary: perceived error now and τ ago (ring buffer row = [e (m), ė (m)])
+        e = des[i] + mem[o_wi + i] - x[i]
+        ed = des[m + i] - xdot[i]
+        w = o_buf + head * 2 * m
+        mem[w + i] = e
+        mem[w + m + i] = ed
+        rd = o_buf + r_row * 2 * m
+        e_del = mem[rd + i]
+        ed_del = mem[rd + m + i]
+        e2 += e_del * e_del
+        f_int = effort * intent_1d(e, ed, e_del, ed_del, des[2 * m + i], p[o_mass + i],
+                                   w_i, w_v, zeta, ffg)
+        # fatigue: target load -> 3CC-r -> residual capacity limits the force
+        cap = p[o_cap + i]
+        tl = min(abs(f_int) / cap, 1.0) if cap > 0.0 else 0.0
+        ma, mr, mf = three_cc_r_1d(mem[o_ma + i], mem[o_mr + i], mem[o_mf + i], tl,
+                                   p[S.fatigue_F], p[S.fatigue_R], p[S.fatigue_r],
+                                   p[S.fatigue_LD], p[S.fatigue_LR], p[S.fatigue_rest_tl], dt)
+        mem[o_ma + i], mem[o_mr + i], mem[o_mf + i] = ma, mr, mf
+        # signal-dependent OU motor noise (noise[0:m]), then the capacity limit
+        n = a_n * mem[o_noise + i] + b_n * noise[i]
+        mem[o_noise + i] = n
+        f_vol = clip_1d(f_int * (1.0 + sigma_n * n), cap * (1.0 - mf))
+        # involuntary: tremor (noise[m:2m]) and stretch reflex
+        ph, f_tr = tremor_1d(mem[o_phase + i], noise[m + i], p[o_tamp + i], dphase, sigma_ph)
+        mem[o_phase + i] = ph
+        rf, ca, ab, f_sp = spastic_1d(xdot[i], mem[o_refl + i], mem[o_catch + i],
+                                      mem[o_above + i], p[o_sg + i], v_th, a_r, a_c,
+                                      p[o_cf + i])
+        mem[o_refl + i], mem[o_catch + i], mem[o_above + i] = rf, ca, ab
+        f_h[i] = f_vol + f_tr + f_sp
+        fv2 += f_vol * f_vol
+        ft2 += f_tr * f_tr
+        fs2 += f_sp * f_sp
+        mf_sum += mf
+        tl_sum += tl
+        pw += f_h[i] * xdot[i]
+        pw_vol += f_vol * xdot[i]
 
-    # slacking: effort follows the perceived error (greedy error-effort trade-off)
-    e_norm = np.sqrt(np.sum(e_del * e_del))
+    # slacking: effort follows the perceived error (used from the next step)
+    e_norm = np.sqrt(e2)
     mem[MS.effort] = effort_update(effort, e_norm, p[S.slack_error_full], p[S.slack_rate],
                                    p[S.effort_min], dt)
 
-    # involuntary components
-    f_tr = tremor_force(_blk(mem, N_MS, MV.phase, m), xi_tremor, _blk(p, N_PS, V.tremor_amp, m),
-                        p[S.tremor_freq_hz], p[S.tremor_diffusion], dt)
-    f_sp = spastic_force(xdot, _blk(mem, N_MS, MV.reflex, m), _blk(mem, N_MS, MV.catch, m),
-                         _blk(mem, N_MS, MV.above, m), _blk(p, N_PS, V.spastic_gain, m),
-                         p[S.spastic_threshold], p[S.spastic_tau_s],
-                         _blk(p, N_PS, V.catch_force, m), p[S.catch_tau_s], dt)
-    f_h = f_vol + f_tr + f_sp
-
     diag = np.empty(N_DIAG)
-    diag[D.voluntary_force] = np.sqrt(np.sum(f_vol * f_vol))
+    diag[D.voluntary_force] = np.sqrt(fv2)
     diag[D.effort] = effort
-    diag[D.capacity_frac] = 1.0 - np.mean(MF)
-    diag[D.tremor_force] = np.sqrt(np.sum(f_tr * f_tr))
-    diag[D.spastic_force] = np.sqrt(np.sum(f_sp * f_sp))
+    diag[D.capacity_frac] = 1.0 - mf_sum / m
+    diag[D.tremor_force] = np.sqrt(ft2)
+    diag[D.spastic_force] = np.sqrt(fs2)
     diag[D.wrong_intent] = on
     diag[D.perceived_error] = e_norm
-    diag[D.target_load] = np.mean(TL)
-    diag[D.power_w] = np.sum(f_h * xdot)
-    diag[D.voluntary_power_w] = np.sum(f_vol * xdot)
+    diag[D.target_load] = tl_sum / m
+    diag[D.power_w] = pw
+    diag[D.voluntary_power_w] = pw_vol
     return f_h, diag
 
 

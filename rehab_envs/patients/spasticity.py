@@ -23,30 +23,39 @@ from numba import njit
 
 
 @njit(cache=True)
+def spastic_1d(v, reflex, catch, above, gain, threshold, a_r, a_c, catch_force):
+    """One coordinate; ``a_r = min(dt/τ_r, 1)``, ``a_c = e^{−dt/τ_c}``.
+    Returns (reflex, catch, above, force)."""
+    excess = abs(v) - threshold
+    sgn = 1.0 if v > 0.0 else -1.0
+    if excess > 0.0:
+        if above == 0.0:
+            catch = -sgn * catch_force
+        else:
+            catch *= a_c
+        above = 1.0
+        target = -sgn * gain * excess
+    else:
+        catch = 0.0
+        above = 0.0
+        target = 0.0
+    reflex += a_r * (target - reflex)
+    return reflex, catch, above, reflex + catch
+
+
+@njit(cache=True)
+def spastic_factors(tau_s, catch_tau_s, dt):
+    return min(dt / tau_s, 1.0), np.exp(-dt / catch_tau_s)
+
+
+@njit(cache=True)
 def spastic_force(xdot, reflex, catch, above, gain, threshold, tau_s, catch_force,
                   catch_tau_s, dt):
     """Update the reflex/catch states (in place) and return the spastic force."""
     m = xdot.shape[0]
     out = np.empty(m)
-    a_r = dt / tau_s
-    if a_r > 1.0:
-        a_r = 1.0
-    a_c = np.exp(-dt / catch_tau_s)
+    a_r, a_c = spastic_factors(tau_s, catch_tau_s, dt)
     for i in range(m):
-        v = xdot[i]
-        excess = abs(v) - threshold
-        sgn = 1.0 if v > 0.0 else -1.0
-        if excess > 0.0:
-            if above[i] == 0.0:
-                catch[i] = -sgn * catch_force[i]
-            else:
-                catch[i] *= a_c
-            above[i] = 1.0
-            target = -sgn * gain[i] * excess
-        else:
-            catch[i] = 0.0
-            above[i] = 0.0
-            target = 0.0
-        reflex[i] += a_r * (target - reflex[i])
-        out[i] = reflex[i] + catch[i]
+        reflex[i], catch[i], above[i], out[i] = spastic_1d(
+            xdot[i], reflex[i], catch[i], above[i], gain[i], threshold, a_r, a_c, catch_force[i])
     return out

@@ -18,14 +18,20 @@ from numba import njit
 
 
 @njit(cache=True)
+def tremor_1d(phase, xi, amp, dphase, sigma):
+    """One coordinate: ``φ ← φ + 2π f_0 dt + σ ξ`` (σ = √(2 D dt)); returns (φ, A sin φ)."""
+    phase = phase + dphase + sigma * xi
+    if phase > 2.0 * np.pi:
+        phase -= 2.0 * np.pi
+    return phase, amp * np.sin(phase)
+
+
+@njit(cache=True)
 def tremor_force(phase, xi, amp, freq_hz, diffusion, dt):
     """Advance the phases (in place) and return the tremor force."""
     m = phase.shape[0]
     out = np.empty(m)
     s = np.sqrt(2.0 * diffusion * dt)
     for i in range(m):
-        phase[i] = phase[i] + 2.0 * np.pi * freq_hz * dt + s * xi[i]
-        if phase[i] > 2.0 * np.pi:
-            phase[i] -= 2.0 * np.pi
-        out[i] = amp[i] * np.sin(phase[i])
+        phase[i], out[i] = tremor_1d(phase[i], xi[i], amp[i], 2.0 * np.pi * freq_hz * dt, s)
     return out

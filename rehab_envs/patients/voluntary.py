@@ -41,43 +41,67 @@ def buffer_length(delay_s: float) -> int:
 
 
 @njit(cache=True)
-def perceive_delayed(e, ed, buf, head, buf_len, delay_s, dt):
-    """Write (e, ė) into the ring buffer at ``head``; return the values ``round(τ/dt)``
-    steps old and the next head. ``buf`` is a flat view of ``buf_len × 2m`` floats."""
-    m = e.shape[0]
-    buf[head * 2 * m:head * 2 * m + m] = e
-    buf[head * 2 * m + m:(head + 1) * 2 * m] = ed
+def delay_index(head, buf_len, delay_s, dt):
+    """Ring-buffer row written ``round(τ/dt)`` steps ago (capped at buf_len − 1) and the
+    next write row."""
     n_d = int(delay_s / dt + 0.5)
     if n_d > buf_len - 1:
         n_d = buf_len - 1
     r = head - n_d
     if r < 0:
         r += buf_len
-    e_d = buf[r * 2 * m:r * 2 * m + m].copy()
-    ed_d = buf[r * 2 * m + m:(r + 1) * 2 * m].copy()
     nxt = head + 1
     if nxt >= buf_len:
         nxt = 0
+    return r, nxt
+
+
+@njit(cache=True)
+def perceive_delayed(e, ed, buf, head, buf_len, delay_s, dt):
+    """Write (e, ė) into the ring buffer at ``head``; return the values ``round(τ/dt)``
+    steps old and the next head. ``buf`` is a flat view of ``buf_len × 2m`` floats (row
+    = [e (m), ė (m)]); the kernel does the same per coordinate without temporaries."""
+    m = e.shape[0]
+    r, nxt = delay_index(head, buf_len, delay_s, dt)
+    e_d, ed_d = np.empty(m), np.empty(m)
+    for i in range(m):
+        buf[head * 2 * m + i] = e[i]
+        buf[head * 2 * m + m + i] = ed[i]
+    for i in range(m):
+        e_d[i] = buf[r * 2 * m + i]
+        ed_d[i] = buf[r * 2 * m + m + i]
     return e_d, ed_d, nxt
 
 
 @njit(cache=True)
+def intent_1d(e, ed, e_del, ed_del, xdd_d, mass, w_i, w_v, zeta, ff_gain):
+    """Feed-forward + undelayed intrinsic impedance + delayed voluntary PD, one coordinate."""
+    return mass * (ff_gain * xdd_d + w_i * w_i * e + 2.0 * zeta * w_i * ed
+                   + w_v * w_v * e_del + 2.0 * zeta * w_v * ed_del)
+
+
+@njit(cache=True)
 def intent_force(e, ed, e_del, ed_del, xdd_d, mass, w_i, w_v, zeta, ff_gain):
-    """Feed-forward + undelayed intrinsic impedance + delayed voluntary PD (per coordinate)."""
+    """:func:`intent_1d` for every coordinate."""
     m = e.shape[0]
     f = np.empty(m)
     for i in range(m):
-        f[i] = mass[i] * (ff_gain * xdd_d[i]
-                          + w_i * w_i * e[i] + 2.0 * zeta * w_i * ed[i]
-                          + w_v * w_v * e_del[i] + 2.0 * zeta * w_v * ed_del[i])
+        f[i] = intent_1d(e[i], ed[i], e_del[i], ed_del[i], xdd_d[i], mass[i], w_i, w_v, zeta,
+                         ff_gain)
     return f
 
 
 @njit(cache=True)
-def motor_noise(f, state, xi, frac, tau_s, dt):
-    """Signal-dependent OU noise; updates ``state`` in place."""
+def ou_factors(tau_s, dt):
+    """Exact OU discretisation ``n ← a n + b ξ`` with unit stationary variance."""
     a = np.exp(-dt / tau_s)
-    b = np.sqrt(1.0 - a * a)
+    return a, np.sqrt(1.0 - a * a)
+
+
+@njit(cache=True)
+def motor_noise(f, state, xi, frac, tau_s, dt):
+    """Signal-dependent OU noise ``f (1 + σ n)``; updates ``state`` in place."""
+    a, b = ou_factors(tau_s, dt)
     m = f.shape[0]
     out = np.empty(m)
     for i in range(m):
@@ -87,9 +111,5 @@ def motor_noise(f, state, xi, frac, tau_s, dt):
 
 
 @njit(cache=True)
-def saturate(f, limit):
-    m = f.shape[0]
-    out = np.empty(m)
-    for i in range(m):
-        out[i] = min(max(f[i], -limit[i]), limit[i])
-    return out
+def clip_1d(f, limit):
+    return min(max(f, -limit), limit)
