@@ -165,3 +165,14 @@ def test_layout_and_docs_generated_from_one_list():
     assert list(L.S) == list(range(L.N_PS)) and list(L.V) == list(range(L.N_PV))
     assert "slack_error_full" in L.describe() and "| strength |" in param_table()
     assert L.N_NOISE >= 3 * L.MAX_DIM + 1 and len(L.DIAG_NAMES) == L.N_DIAG
+
+
+def test_readme_tables_are_generated_from_the_code():
+    """rehab_envs/patients/README.md must match the code (regenerate with write_readme())."""
+    from pathlib import Path
+
+    import rehab_envs.patients as pk
+    text = (Path(pk.__file__).with_name("README.md")).read_text()
+    assert text.endswith(pk.reference_markdown())
+    for name in FIELDS:
+        assert f"| {name} |" in text

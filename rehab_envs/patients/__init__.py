@@ -67,3 +67,34 @@ def make_patient(spec):
         return ImpairedPatient(PatientParams.from_dict(d), name="custom")
     raise ValueError(f"patient must be a name, a dict, a PatientParams or a Patient object, "
                      f"got {type(spec).__name__}")
+
+
+def reference_markdown() -> str:
+    """The generated reference tables of ``rehab_envs/patients/README.md`` (tested)."""
+    from rehab_envs.patients import layout
+    from rehab_envs.patients.params import param_table
+    pops = []
+    for name in available_populations():
+        pop = load_population(name)
+        what = (" mixture of " + ", ".join(f"{k} ({w:g})" for k, (w, _) in pop.mixture.items())
+                if pop.mixture else " varies " + ", ".join(pop.varying()))
+        pops.append(f"- **{name}** — {' '.join(pop.description.split())} *({what.strip()})*")
+    diag = "\n".join(f"| {i} | {n} |" for i, n in enumerate(layout.DIAG_NAMES))
+    return "\n".join([
+        "## Parameters (`PatientParams`; pu = cm on metre plants, deg on radian plants)", "",
+        param_table(), "",
+        "## Populations (`configs/patients/*.yaml`)", "", *pops, "",
+        "## Kernel arrays (`layout.py`)", "", layout.describe(),
+        f"Noise row: {layout.N_NOISE} standard normals per step "
+        "(motor m | tremor m | wrong-intent direction m | switching 1, m ≤ "
+        f"{layout.MAX_DIM}).", "",
+        "## Diagnostics (`diag_names`)", "", "| index | name |", "|---|---|", diag, ""])
+
+
+def write_readme() -> None:
+    """Regenerate the generated part of ``README.md`` (everything after the marker)."""
+    from pathlib import Path
+    path = Path(__file__).with_name("README.md")
+    text = path.read_text()
+    marker = "## Parameters ("
+    path.write_text(text[:text.index(marker)] + reference_markdown())

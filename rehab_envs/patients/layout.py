@@ -25,7 +25,7 @@ PAT_SCALARS = (
     ("w_intrinsic", "rad/s", "natural frequency of the undelayed intrinsic impedance"),
     ("w_feedback", "rad/s", "natural frequency of the delayed voluntary PD"),
     ("ff_gain", "1", "feed-forward gain on D0·ẍ_d (1 = exact internal model)"),
-    ("noise_frac", "1", "signal-dependent motor noise, std as a fraction of |f|"),
+    ("noise_frac", "1", "signal-dependent motor noise, std as a fraction of the force"),
     ("noise_tau_s", "s", "correlation time of the motor noise (OU process)"),
     ("effort_min", "1", "floor of the effort gain"),
     ("slack_rate", "1/s", "effort adaptation rate (0 = no slacking)"),
@@ -46,11 +46,11 @@ PAT_SCALARS = (
     ("wi_offset", "coord", "distance of the wrong target from the path"),
 )
 PAT_VECTORS = (
-    ("capacity", "N|N·m", "voluntary capacity = healthy capacity × strength (per coordinate)"),
-    ("mass", "kg|kg·m²", "patient's internal model of the inertia, diag D(s0)"),
-    ("tremor_amp", "N|N·m", "tremor force amplitude"),
-    ("spastic_gain", "N|N·m per coord/s", "reflex force per unit velocity above threshold"),
-    ("catch_force", "N|N·m", "peak of the spastic catch at threshold crossing"),
+    ("capacity", "N or N·m", "voluntary capacity = healthy capacity × strength (per coordinate)"),
+    ("mass", "kg or kg·m²", "patient's internal model of the inertia, diag D(s0)"),
+    ("tremor_amp", "N or N·m", "tremor force amplitude"),
+    ("spastic_gain", "N or N·m per coord/s", "reflex force per unit velocity above threshold"),
+    ("catch_force", "N or N·m", "peak of the spastic catch at threshold crossing"),
 )
 MEM_SCALARS = (
     ("effort", "1", "effort gain γ (slacking state)"),
@@ -61,8 +61,8 @@ MEM_VECTORS = (
     ("noise", "1", "OU motor-noise state (unit variance)"),
     ("phase", "rad", "tremor phase"),
     ("wi_vec", "coord", "current wrong-target offset"),
-    ("reflex", "N|N·m", "signed stretch-reflex force"),
-    ("catch", "N|N·m", "signed catch force"),
+    ("reflex", "N or N·m", "signed stretch-reflex force"),
+    ("catch", "N or N·m", "signed catch force"),
     ("above", "0/1", "velocity above threshold at the previous step"),
     ("MA", "1", "3CC-r active fraction"),
     ("MR", "1", "3CC-r resting fraction"),
@@ -128,7 +128,7 @@ def describe() -> str:
         for i, (n, u, d) in enumerate(sc):
             out.append(f"| {i} | {n} | {u} | {d} |")
         for j, (n, u, d) in enumerate(vec):
-            out.append(f"| {len(sc)}+{j}m … +m | {n} | {u} | {d} |")
+            out.append(f"| {len(sc)}+{j}m … {len(sc)}+{j + 1}m−1 | {n} | {u} | {d} |")
         if title == "mem":
             out.append(f"| {len(sc)}+{len(vec)}m … | delay buffer | coord | buf_len × 2m |")
         out.append("")
