@@ -372,3 +372,27 @@ def test_mujoco_trajectory_agrees_with_analytic_under_sea_loop():
     x_an = U.observe(sa, p)[0]
     assert np.linalg.norm(x_an - U.observe(s, p)[0]) > 0.02     # it did move
     assert max(err) < 2e-3                                        # m at P_Cn
+
+
+@pytest.mark.slow    # compiles the composed loop (~20 s) unless numba's cache is warm
+def test_env_mujoco_backend_agrees_and_renders():
+    """UHPCT-v0 through AssistEnv: analytic vs MuJoCo backend on a closed-loop episode."""
+    import gymnasium as gym
+    import rehab_envs  # noqa: F401  (registers the ids)
+
+    kw = dict(patient="none")
+    a = gym.make("rehab_envs/UHPCT-v0", **kw)
+    m = gym.make("rehab_envs/UHPCT-v0", backend="mujoco", render_mode="rgb_array",
+                 render_size=(96, 128), **kw)
+    a.reset(seed=0)
+    m.reset(seed=0)
+    worst = 0.0
+    for _ in range(20):
+        _, ra, *_, ia = a.step(np.array([0.5], dtype=np.float32))
+        _, rm, *_, im = m.step(np.array([0.5], dtype=np.float32))
+        worst = max(worst, np.linalg.norm(np.subtract(ia["metrics"]["x"], im["metrics"]["x"])))
+    assert worst < 1e-3, f"{worst * 1e3:.3f} mm"
+    img = m.render()
+    assert img.shape == (96, 128, 3) and img.std() > 5
+    m.close()
+    a.close()

@@ -1184,6 +1184,7 @@ def uhp_mjcf(pp: UHPParams, timestep_s: float = 0.0005) -> str:
   <visual><global offwidth="640" offheight="480"/></visual>
   <worldbody>
     <light pos="0 0 2" dir="0 0 -1"/>
+    <camera name="top" pos="0 0 {l3 + pp.l4_m + pp.l7_m + 1.2}" xyaxes="1 0 0 0 1 0"/>
     <camera name="side" pos="1.6 -1.6 0.6" xyaxes="1 1 0 -0.2 0.2 1"/>
     <geom name="p1x" {cyl} size="{r1} 0.01" pos="{-l1} 0 {-r1}" zaxis="0 1 0"/>
     <geom name="p2x" {cyl} size="{r2} 0.01" pos="{l2} 0 {-r2}" zaxis="0 1 0"/>
