@@ -1,0 +1,36 @@
+# Two entry points (see README): `make run` and `make test`. Both set everything up first.
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+RUN    ?= runs/default
+
+.PHONY: setup run test test-all bench reproduce clean
+
+setup: $(STAMP)
+
+# System libraries for offscreen MuJoCo rendering (EGL, OSMesa fallback), then a venv with
+# the CPU build of torch pinned (torch==2.13.0 lies on this machine's disk; any other torch
+# request would pull a multi-GB CUDA build), then the package with its test extras.
+$(STAMP): pyproject.toml scripts/setup.sh
+	bash scripts/setup.sh $(VENV)
+	touch $(STAMP)
+
+run: setup
+	$(PY) train.py --config configs/five_bar_ct.yaml --out $(RUN)
+	$(PY) evaluate.py --run $(RUN) --out $(RUN)/report
+	@echo "report: $(RUN)/report/report.md"
+
+test: setup
+	$(PY) -m pytest
+
+test-all: setup
+	$(PY) -m pytest -m ""
+
+bench: setup
+	$(PY) benchmarks/bench_inner_loop.py
+
+reproduce: setup
+	for p in peng zhang chen mancisidor; do $(PY) evaluate.py --reproduce $$p --out reports/$$p || exit 1; done
+
+clean:
+	rm -rf $(VENV) runs reports .pytest_cache
