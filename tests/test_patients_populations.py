@@ -176,3 +176,40 @@ def test_readme_tables_are_generated_from_the_code():
     assert text.endswith(pk.reference_markdown())
     for name in FIELDS:
         assert f"| {name} |" in text
+
+
+def _delayed_pd_residual(fi, fv, z, tau, T=12.0, dt=1e-3):
+    """Max |x| over the last 3 s after a 1-unit initial error of ẍ = −ω_i²x − 2ζω_iẋ
+    − ω_v²x(t−τ) − 2ζω_vẋ(t−τ) (the voluntary loop per unit internal-model inertia),
+    vectorised over patients."""
+    wi, wv = 2 * np.pi * fi, 2 * np.pi * fv
+    n, N = int(T / dt), len(fi)
+    nd = np.round(tau / dt).astype(int)
+    hx, hv = np.zeros((n, N)), np.zeros((n, N))
+    x, v, idx = np.ones(N), np.zeros(N), np.arange(N)
+    for k in range(n):
+        kd = k - nd
+        xd = np.where(kd >= 0, hx[np.maximum(kd, 0), idx], 0.0)
+        vd = np.where(kd >= 0, hv[np.maximum(kd, 0), idx], 0.0)
+        a = -(wi ** 2 * x + 2 * z * wi * v) - (wv ** 2 * xd + 2 * z * wv * vd)
+        x, v = x + v * dt + 0.5 * a * dt * dt, v + a * dt
+        hx[k], hv[k] = x, v
+    return np.abs(hx[-3000:]).max(axis=0)
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_every_sampled_voluntary_loop_is_stable(name):
+    """Delay + PD can oscillate; the populations' ranges must not produce such patients:
+    a unit error decays below 1e-3 within 9 s for 100 sampled patients each."""
+    pop = make_patient(name)
+    ps = [pop.sample_params(np.random.default_rng(s)) for s in range(100)]
+    res = _delayed_pd_residual(*(np.array([getattr(p, k) for p in ps]) for k in
+                                 ("intrinsic_hz", "feedback_hz", "damping_ratio", "delay_s")))
+    assert res.max() < 1e-3, res.max()
+
+
+def test_stability_check_detects_an_unstable_patient():
+    """The check above can fail: ω_v = 2π·1.5 Hz with τ = 0.3 s oscillates."""
+    res = _delayed_pd_residual(np.array([1.0]), np.array([1.5]), np.array([0.7]),
+                               np.array([0.3]))
+    assert res[0] > 1.0
