@@ -1,0 +1,378 @@
+"""Reproduce Chen et al.'s experiments (seed 004 §V) with the simulated NTUH-ARM + arm.
+
+Experiments (figures named after the paper's):
+
+- **Passive mode** (§V-A, Fig. 12): elbow flexion/extension with shoulder internal/external
+  rotation (:class:`~rehab_envs.tasks.spline.ElbowShoulderRotation`), K_g = 0, K_s = I, a
+  relaxed patient (zero voluntary torque). RMSE of θ_h vs θ_d. The paper's 1.04° / 0.3°
+  are from the real robot; here the only disturbance is the joint friction the controller's
+  model leaves out (τ_dis of eq 31), handled by the sliding-mode law with its boundary
+  layer, so the numbers depend on our friction and ρ, φ defaults. The pure sign law is
+  run too (same RMSE order, much larger torque chattering).
+- **Window cleaning** (§V-B, Figs 13–15): the 40 s spiral in active mode (K_g = I) and in
+  assistive mode (k_sh = k_sv = 1.3), K_s = 0, with the same simulated patient. The
+  patient's work ``W = ∫ Σ_i |τ_hi θ̇_hi| dt`` over the two shoulder joints (τ_h the
+  gravity-compensated voluntary torque, which the noise-free sensors of eqs 2–5 recover
+  exactly). The paper's 131.72 J / 109.98 J come from a real patient; a gravity-free arm
+  moved along the spiral needs only ``|M θ̈_d + C θ̇_d|`` ≈ 0.2 N·m (computed), so the
+  printed ±8–15 N·m torques cannot be the inertial torques of eq 10 — they must carry
+  residual gravity, co-contraction or the robot's friction, which no model in the paper
+  states. We report our values and the ratio; with an ideal amplification every torque
+  term of eq 10 is divided by K_g, so the ratio tends to 1/1.3 = 0.77 for a patient who
+  tracks the same path (paper 0.835).
+- **Assist-as-needed** (§V-C, Figs 16–17): the elbow + rotation task in AAN mode (eq 24)
+  with a patient who is weak in elbow flexion and limited in rotation: k_s switches on only
+  while the patient lags in his direction of motion (checked: never while at/ahead).
+- **Smoothness** (§V-D, Figs 20–21): THD of the elbow angle in the 90° → 10° exercise
+  (AAN mode) for a patient with strong tremor ("session 5") and with mild tremor
+  ("session 9"). THD per §V-D: power of all components except the fundamental divided by
+  the fundamental's power, one-sided spectrum of the mean-removed angle over an integer
+  number of repetitions (the paper does not say whether non-harmonic components count;
+  :func:`thd` reports both). The simulated THD is set by the assumed tremor amplitudes
+  (ours), so it is an illustration of the metric, not a reproduction of 555.65e-3 /
+  232.06e-3.
+
+The patient (``chen_patient_force``) is a small kernel written here because the paper
+publishes no patient model: a PD follower of the task (gains ``kp``, ``kd``) whose torque
+is saturated by a direction-dependent capacity (``cap_pos`` for positive, ``cap_neg`` for
+negative torque; N·m) plus a sinusoidal tremor (amplitude per joint, frequency in Hz); it
+aims at ``θ_d + lead·θ̇_d`` (an anticipating patient is ahead where strong enough).
+M_a of eq 19 is the diagonal of the model's D at the start, so τ_a is a torque of the
+arm's scale (the paper gives no value; M_a cancels in eq 21).
+All its numbers are *ours* and listed in :data:`PATIENTS`.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from rehab_envs.controllers.aan import AANController
+from rehab_envs.core.kernel import LogLayout, run_substeps
+from rehab_envs.plants.ntuh_arm import NTUHArm, arm_dynamics, frames
+from rehab_envs.reproduce.common import Row, write_reproduction
+from rehab_envs.tasks.spline import ClinicalElbow, ElbowShoulderRotation, WindowCleaning
+
+PAPER = "chen"
+DEG = 180.0 / np.pi
+DT = 0.001
+
+
+@njit(cache=True)
+def chen_patient_force(t, x, xd, des, F_robot, pat_p, mem, noise, dt):
+    """``pat_p = [kp (m), kd (m), cap_pos (m), cap_neg (m), tremor_amp (m), tremor_hz,
+    lead_s]``: PD toward the anticipated target ``θ_d + lead·θ̇_d``."""
+    m = x.shape[0]
+    f = np.empty(m)
+    w = 2.0 * np.pi * pat_p[5 * m]
+    lead = pat_p[5 * m + 1]
+    for i in range(m):
+        target = des[i] + lead * des[m + i]
+        u = pat_p[i] * (target - x[i]) + pat_p[m + i] * (des[m + i] - xd[i])
+        u = min(max(u, -pat_p[3 * m + i]), pat_p[2 * m + i])
+        f[i] = u + pat_p[4 * m + i] * np.sin(w * t)
+    return f, np.empty(0)
+
+
+def patient_params(kp, kd, cap_pos, cap_neg, tremor_amp=0.0, tremor_hz=0.0, lead_s=0.0, m=4):
+    v = [np.broadcast_to(np.asarray(a, float), (m,)) for a in (kp, kd, cap_pos, cap_neg, tremor_amp)]
+    return np.concatenate(v + [[float(tremor_hz), float(lead_s)]])
+
+
+#: simulated patients (*ours*): gains N·m/rad and N·m·s/rad, capacities N·m
+PATIENTS = {
+    "relaxed": dict(kp=0.0, kd=0.0, cap_pos=0.0, cap_neg=0.0),
+    "window": dict(kp=20.0, kd=4.0, cap_pos=15.0, cap_neg=15.0),
+    # weak elbow flexion (+) and external rotation (−, sign ours): lags in those phases
+    # anticipates by 0.3 s (ahead where strong enough); very weak in elbow flexion (+) and
+    # limited to 2 N·m in shoulder rotation: lags while flexing / rotating outward
+    "aan": dict(kp=20.0, kd=4.0, cap_pos=(15.0, 15.0, 2.0, 0.03),
+                cap_neg=(15.0, 15.0, 2.0, 2.0), lead_s=0.3),
+    "session5": dict(kp=20.0, kd=4.0, cap_pos=15.0, cap_neg=15.0,
+                     tremor_amp=(0, 0, 0, 0.8), tremor_hz=4.0),
+    "session9": dict(kp=20.0, kd=4.0, cap_pos=15.0, cap_neg=15.0,
+                     tremor_amp=(0, 0, 0, 0.3), tremor_hz=4.0),
+}
+
+
+def simulate(plant, controller, task, pat_p, assist=None, model_p=None, duration_s=None):
+    """Run one episode with :func:`run_substeps`; returns the named log columns."""
+    cp = controller.param_array(plant)
+    x0, v0 = task.start()
+    s = plant.initial_state(x0, v0)
+    mem = controller.initial_memory(plant, s)
+    n = int(round((duration_s or task.duration_s) / DT))
+    lay = LogLayout(plant.dim, plant.n_u, len(controller.diag_names), 0)
+    log = np.zeros((n, lay.width))
+    noise = np.zeros((n, plant.n_sensor_noise))
+    k = plant.kernels
+    a = controller.assist_default.copy() if assist is None else np.asarray(assist, float)
+    mp = plant.model_param_array() if model_p is None else model_p
+    _, _, done = run_substeps(s, 0.0, DT, n, a, task.desired, task.param_array(), k.observe,
+                              k.model, k.regressor, k.actuate, k.deriv, k.measure,
+                              plant.param_array(), mp, controller.control, cp, mem,
+                              chen_patient_force, pat_p, np.zeros(0), noise, 0,
+                              np.zeros(plant.dim), log)
+    if done < n:
+        raise RuntimeError(f"chen: simulation became non-finite after {done} of {n} steps")
+    out = lay.split(log)
+    m = plant.dim
+    cd = out["cdiag"]
+    out["k_s"], out["theta_ref"] = cd[:, :m], cd[:, m:2 * m]
+    out["tau_a"], out["s_r"] = cd[:, 3 * m:4 * m], cd[:, 4 * m:5 * m]
+    return out
+
+
+def _ma(plant, task) -> np.ndarray:
+    """diag of the controller model's D at the task start (M_a of eq 22, ours)."""
+    x0, v0 = task.start()
+    D = plant.kernels.model(plant.initial_state(x0, v0), plant.model_param_array())[2]
+    return np.diag(D).copy()
+
+
+def rmse_deg(log, j) -> float:
+    e = log["x_des"][:, j] - log["x"][:, j]
+    return float(np.sqrt(np.mean(e * e)) * DEG)
+
+
+def patient_work(log, joints) -> float:
+    """``∫ Σ |τ_h θ̇_h| dt`` over ``joints`` (J)."""
+    p = np.abs(log["f_h"][:, joints] * log["xdot"][:, joints]).sum(axis=1)
+    return float(p.sum() * DT)
+
+
+def thd(signal, n_periods: int) -> tuple[float, float]:
+    """(THD over all non-fundamental components, THD over harmonics only), power ratios.
+
+    ``signal`` must span exactly ``n_periods`` periods of the fundamental, so the
+    fundamental is FFT bin ``n_periods`` and harmonic k is bin ``k·n_periods``.
+    """
+    x = np.asarray(signal, float) - np.mean(signal)
+    P = np.abs(np.fft.rfft(x)) ** 2
+    P[0] = 0.0
+    p1 = P[n_periods]
+    harmonics = P[2 * n_periods::n_periods].sum()
+    return float((P.sum() - p1) / p1), float(harmonics / p1)
+
+
+def spiral_inertial_torque(plant, task) -> float:
+    """max over the path of |M θ̈_d + C θ̇_d| on the two shoulder joints (N·m)."""
+    p = plant.param_array()
+    best = 0.0
+    for d in task.sample(np.arange(0.0, task.duration_s, 0.01)):
+        q, qd, qdd = d[:4], d[4:8], d[8:12]
+        M, C, _ = arm_dynamics(q, qd, p)
+        tau = M @ qdd + C @ qd
+        best = max(best, float(np.abs(tau[:2]).max()))
+    return best
+
+
+def chattering(log, j) -> float:
+    """Mean |ΔF| between steps on coordinate j (N·m per step)."""
+    return float(np.mean(np.abs(np.diff(log["F_cmd"][:, j]))))
+
+
+def run(out_dir: Path) -> list[Row]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plant = NTUHArm()
+    rows: list[Row] = []
+
+    # ---- passive mode (Fig 12) ---------------------------------------------------------
+    task = ElbowShoulderRotation()
+    relaxed = patient_params(**PATIENTS["relaxed"])
+    passive = simulate(plant, AANController(mode="passive"), task, relaxed)
+    sign = simulate(plant, AANController(mode="passive", phi=0.0), task, relaxed)
+    note_p = ("simulated robot: only the joint friction left out of the controller's model "
+              "disturbs the sliding-mode tracking (boundary layer φ = 0.1 rad/s, ρ = 50 rad/s², "
+              "λ = 1/s, ours); the paper's value is from the real robot (backlash, sensor, "
+              "unmodelled dynamics), so agreement is not expected")
+    rows.append(Row(PAPER, "passive RMSE elbow flexion/extension", 1.04, rmse_deg(passive, 3),
+                    "deg", note=note_p))
+    rows.append(Row(PAPER, "passive RMSE shoulder internal/external rotation", 0.3,
+                    rmse_deg(passive, 2), "deg", note=note_p))
+    rows.append(Row(PAPER, "passive RMSE elbow, pure sign law (eq 35)", None, rmse_deg(sign, 3),
+                    "deg"))
+    rows.append(Row(PAPER, "torque chattering elbow, sign law / boundary layer", None,
+                    chattering(sign, 3) / max(chattering(passive, 3), 1e-12), "1",
+                    note="mean |ΔF| per 1 ms step with sgn(s) divided by that with sat(s/φ)"))
+    _fig_passive(out_dir, passive, sign)
+
+    # ---- window cleaning (Figs 13-15) ---------------------------------------------------
+    win = WindowCleaning()
+    pw = patient_params(**PATIENTS["window"])
+    act = simulate(plant, AANController(mode="active"), win, pw)
+    ass = simulate(plant, AANController(mode="assistive"), win, pw)
+    w_act, w_ass = patient_work(act, [0, 1]), patient_work(ass, [0, 1])
+    inert = spiral_inertial_torque(plant, win)
+    note_w = (f"simulated patient (PD follower, ours); a gravity-free arm needs at most "
+              f"{inert:.3f} N·m to move along the 40 s spiral (eq 10), so the paper's joules "
+              "(and its ±8-15 N·m torques) must include loads the paper's model does not "
+              "contain; only the ratio is comparable")
+    rows.append(Row(PAPER, "window cleaning patient work, active mode (K_g = I)", 131.72, w_act,
+                    "J", note=note_w))
+    rows.append(Row(PAPER, "window cleaning patient work, assistive mode (k_sh = k_sv = 1.3)",
+                    109.98, w_ass, "J", note=note_w))
+    rows.append(Row(PAPER, "window cleaning work ratio assistive / active", 109.98 / 131.72,
+                    w_ass / w_act, "1", rel_tol=0.05,
+                    note="ideal amplification divides each torque term of eq 10 by K_g, so a "
+                         "patient tracking the same path needs ≈1/1.3 = 0.77 of the torque; "
+                         "the real patient's 0.835 reflects his own strategy"))
+    for lab, log, pv in (("active", act, (8.0, 15.0)), ("assistive", ass, (8.0, 10.0))):
+        for j, name in ((0, "horizontal ab/adduction"), (1, "flexion/extension")):
+            rows.append(Row(PAPER, f"window cleaning peak |patient torque| {name}, {lab}", pv[j],
+                            float(np.abs(log["f_h"][:, j]).max()), "N·m", note=note_w))
+    rows.append(Row(PAPER, "max inertial torque of the spiral |M θ̈_d + C θ̇_d| (shoulder)",
+                    None, inert, "N·m"))
+    rows.append(Row(PAPER, "window cleaning RMSE shoulder (sh, sv), active", None,
+                    math.hypot(rmse_deg(act, 0), rmse_deg(act, 1)), "deg"))
+    rows.append(Row(PAPER, "window cleaning RMSE shoulder (sh, sv), assistive", None,
+                    math.hypot(rmse_deg(ass, 0), rmse_deg(ass, 1)), "deg"))
+    _fig_window(out_dir, plant, act, ass)
+
+    # ---- assist-as-needed phases (Figs 16-17) -------------------------------------------
+    aan = simulate(plant, AANController(mode="aan", m_a=_ma(plant, task)), task,
+                   patient_params(**PATIENTS["aan"]))
+    for j, name in ((3, "elbow"), (2, "shoulder rotation")):
+        ks = aan["k_s"][:, j]
+        lag = aan["xdot"][:, j] * (aan["x_des"][:, j] - aan["x"][:, j])
+        rows.append(Row(PAPER, f"AAN fraction of time assisting, {name}", None,
+                        float(ks.mean()), "1"))
+        rows.append(Row(PAPER, f"AAN steps assisting while at/ahead of the trajectory, {name}",
+                        0.0, float(np.sum((ks > 0) & (lag <= 0))), "steps", abs_tol=0.0,
+                        note="eq 24: k_s = 1 only if θ̇_h (θ_d − θ_h) > 0"))
+        rows.append(Row(PAPER, f"AAN RMSE {name}", None, rmse_deg(aan, j), "deg"))
+    _fig_aan(out_dir, aan)
+
+    # ---- smoothness (THD, Figs 20-21) ---------------------------------------------------
+    n_rep = 6
+    elbow = ClinicalElbow(n_reps=n_rep)
+    ideal = elbow.sample(np.arange(0.0, elbow.duration_s, DT))[:, 3]
+    thd_ideal = thd(ideal, n_rep)
+    logs = {}
+    for sess, pv in (("session5", 555.65e-3), ("session9", 232.06e-3)):
+        lg = simulate(plant, AANController(mode="aan", m_a=_ma(plant, elbow)), elbow,
+                      patient_params(**PATIENTS[sess]))
+        logs[sess] = lg
+        t_all, t_harm = thd(lg["x"][:, 3], n_rep)
+        q_all, _ = thd(lg["f_h"][:, 3], n_rep)
+        rows.append(Row(PAPER, f"THD elbow patient torque, {sess}-like patient", pv, q_all, "1",
+                        note="the paper transforms angle and torque; which one its THD is of "
+                             "is not stated"))
+        rows.append(Row(PAPER, f"THD elbow angle, {sess}-like patient", pv, t_all, "1",
+                        note=f"tremor amplitude {PATIENTS[sess]['tremor_amp'][3]} N·m at "
+                             f"{PATIENTS[sess]['tremor_hz']} Hz (ours); harmonics-only THD "
+                             f"{t_harm:.4g}; the defined trajectory itself has THD "
+                             f"{thd_ideal[0]:.4g}"))
+    rows.append(Row(PAPER, "THD elbow angle, defined trajectory (no patient)", None,
+                    thd_ideal[0], "1"))
+    _fig_thd(out_dir, logs, n_rep)
+
+    write_reproduction(rows, out_dir)
+    return rows
+
+
+# ---- figures ------------------------------------------------------------------------------
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _fig_passive(out_dir, log, sign):
+    plt = _plt()
+    fig, ax = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
+    t = log["t"]
+    for c, (j, name) in enumerate(((3, "elbow flexion/extension"), (2, "shoulder int/ext rotation"))):
+        ax[0, c].plot(t, log["x_des"][:, j] * DEG, "r")
+        ax[0, c].set_title(f"{name}: defined trajectory")
+        ax[1, c].plot(t, log["x"][:, j] * DEG, "k")
+        ax[1, c].set_title("measured")
+        ax[2, c].plot(t, (log["x_des"][:, j] - log["x"][:, j]) * DEG, label="boundary layer")
+        ax[2, c].plot(t, (sign["x_des"][:, j] - sign["x"][:, j]) * DEG, alpha=0.6, label="sign")
+        ax[2, c].set_title("error (deg)")
+        ax[2, c].set_xlabel("t (s)")
+    ax[2, 0].legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / "fig12_passive.png", dpi=100)
+    plt.close(fig)
+
+
+def _hand_xz(plant, q):
+    p = plant.param_array()
+    return np.array([frames(qi, p)[0][4][[0, 2]] for qi in q[::50]])
+
+
+def _fig_window(out_dir, plant, act, ass):
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(9, 4))
+    for a, log, lab in ((ax[0], act, "(a) active"), (ax[1], ass, "(b) assistive")):
+        h = _hand_xz(plant, log["x"])
+        d = _hand_xz(plant, log["x_des"])
+        a.plot(d[:, 0], d[:, 1], "r--", label="defined")
+        a.plot(h[:, 0], h[:, 1], "k", label="hand")
+        a.set_title(lab)
+        a.set_xlabel("x (m, patient's right +)")
+        a.set_ylabel("z (m)")
+        a.axis("equal")
+    ax[0].legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / "fig13_window_path.png", dpi=100)
+    plt.close(fig)
+    for log, name in ((act, "fig14_window_active.png"), (ass, "fig15_window_assistive.png")):
+        fig, ax = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+        for c, (j, lab) in enumerate(((0, "shoulder horizontal ab/ad"), (1, "shoulder flex/ext"))):
+            ax[0, c].plot(log["t"], log["x_des"][:, j] * DEG, "r", label="defined")
+            ax[0, c].plot(log["t"], log["x"][:, j] * DEG, "k", label="measured")
+            ax[0, c].set_title(f"{lab} (deg)")
+            ax[1, c].plot(log["t"], log["f_h"][:, j], "k")
+            ax[1, c].set_title("patient torque (N·m)")
+            ax[1, c].set_xlabel("t (s)")
+        ax[0, 0].legend()
+        fig.tight_layout()
+        fig.savefig(out_dir / name, dpi=100)
+        plt.close(fig)
+
+
+def _fig_aan(out_dir, log):
+    plt = _plt()
+    for j, name, fn in ((3, "elbow flexion/extension", "fig16_aan_elbow.png"),
+                        (2, "shoulder int/ext rotation", "fig17_aan_rotation.png")):
+        fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        t = log["t"]
+        ax[0].plot(t, log["x_des"][:, j] * DEG, "r", label="defined")
+        ax[0].plot(t, log["x"][:, j] * DEG, "k", label="measured")
+        ax[0].fill_between(t, *ax[0].get_ylim(), where=log["k_s"][:, j] > 0, color="g",
+                           alpha=0.15, label="k_s = 1")
+        ax[0].set_ylabel("deg")
+        ax[0].set_title(name)
+        ax[0].legend()
+        ax[1].plot(t, log["k_s"][:, j] * log["tau_a"][:, j], "r", label="assistive k_s·τ_a")
+        ax[1].plot(t, log["f_h"][:, j], "k", label="patient")
+        ax[1].set_ylabel("N·m")
+        ax[1].set_xlabel("t (s)")
+        ax[1].legend()
+        fig.tight_layout()
+        fig.savefig(out_dir / fn, dpi=100)
+        plt.close(fig)
+
+
+def _fig_thd(out_dir, logs, n_rep):
+    plt = _plt()
+    fig, ax = plt.subplots(2, 2, figsize=(10, 6))
+    for c, (sess, log) in enumerate(logs.items()):
+        x = log["x"][:, 3] * DEG
+        ax[0, c].plot(log["t"], x, "k")
+        ax[0, c].set_title(f"{sess}: elbow angle (deg)")
+        X = np.abs(np.fft.rfft(x - x.mean()))
+        f = np.fft.rfftfreq(len(x), DT)
+        ax[1, c].plot(f[:400], X[:400])
+        ax[1, c].set_xlabel("Hz")
+        ax[1, c].set_title(f"spectrum, THD = {thd(log['x'][:, 3], n_rep)[0]:.3f}")
+    fig.tight_layout()
+    fig.savefig(out_dir / "fig21_thd.png", dpi=100)
+    plt.close(fig)
