@@ -10,13 +10,19 @@ import importlib
 
 PLANTS = {
     "five_bar": "rehab_envs.plants.five_bar:FiveBar",
+    "ntuh_arm": "rehab_envs.plants.ntuh_arm:NTUHArm",
     "uhp": "rehab_envs.plants.uhp:UHP",
 }
 CONTROLLERS = {
     "ct": "rehab_envs.controllers.computed_torque:ComputedTorque",
+    "aan": "rehab_envs.controllers.aan:AANController",
 }
 TASKS = {
     "peng_circle": "rehab_envs.tasks.circle:PengCircle",
+    "chen_window": "rehab_envs.tasks.spline:WindowCleaning",
+    "chen_shoulder": "rehab_envs.tasks.spline:ClinicalShoulder",
+    "chen_elbow": "rehab_envs.tasks.spline:ClinicalElbow",
+    "chen_elbow_rotation": "rehab_envs.tasks.spline:ElbowShoulderRotation",
 }
 # env id (without the namespace) -> default constructor kwargs of AssistEnv
 ENVS = {
