@@ -343,6 +343,65 @@ def test_mujoco_mechanism_accelerations_match_analytic():
         np.testing.assert_allclose(macc, sd[4:6], rtol=1e-6)
 
 
+def _manifold_basis(pl, m, s):
+    """N = ∂qpos/∂θ (nv x 2) on the closed four-bar, θ = (α, φ1)."""
+    p = pl.param_array()
+    ph = U.theta_of_q(s[2], s[3], pl.params.l3_m)[1]
+    _, _, dphi2, dphi3, _, _ = U.fourbar(ph, p)
+    N = np.zeros((m.nv, 2))
+    for name, col, val in (("alpha", 0, 1.0), ("alpha5", 0, 1.0), ("phi1", 1, 1.0),
+                           ("phi4", 1, dphi3 - 1.0), ("phi2", 1, dphi2)):
+        N[m.jnt_dofadr[m.joint(name).id], col] = val
+    return N
+
+
+def test_mujoco_mass_matrix_gravity_and_spring_forces_match_analytic():
+    """Nᵀ M N = diag(a, b); Nᵀ bias(q̇ = 0) = G_θ; tendon forces = eq 3's virtual work."""
+    pl = U.UHP(d1_m=0.05)
+    p = pl.param_array()
+    m, d = _mj(pl)
+    for s in _random_states(pl, 4):
+        s[4:] = 0.0
+        s[0:2] += RNG.uniform(-0.2, 0.2, 2)
+        pl.mujoco_reset(m, d, s)
+        N = _manifold_basis(pl, m, s)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        a, b, da, db, c0, c1, G0, G1, A, Ad, *_ = U._panto(s[2], s[3], 0.0, 0.0, p)
+        np.testing.assert_allclose(N.T @ M @ N, np.diag([a, b]), rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(N.T @ d.qfrc_bias, [G0, G1], rtol=1e-6, atol=1e-8)
+        _, T, Q, tau = U.spring_forces(s, p)
+        Qth = np.array(A).reshape(2, 2).T @ Q
+        np.testing.assert_allclose(N.T @ d.qfrc_passive, Qth, atol=0.03)          # N·m
+        r1 = pl.params.r_p1_m
+        mot = [d.qfrc_passive[m.jnt_dofadr[m.joint(nm).id]] * r1 for nm in ("slider1", "slider2")]
+        np.testing.assert_allclose(mot, -tau, atol=5e-3)                           # N·m
+
+
+def test_sea_loop_is_transparent_while_the_patient_moves():
+    """F_cmd = Ĝ + Ĉẋ: the springs' force at P_Cn follows it within 0.5 N at up to 0.25 m/s;
+    without eq 19's friction compensation the error is ~10x larger."""
+    out = []
+    for fc in (1.0, 0.0):
+        pl = U.UHP(friction_compensation=fc)
+        p = pl.param_array()
+        s = pl.initial_state(np.zeros(2), np.zeros(2))
+        err = []
+        for k in range(2500):
+            t = k * 1e-3
+            x, xd, D, C, G = U.model(s, p)
+            w1, w2 = 2 * np.pi / 2.0, 2 * np.pi / 1.3
+            xdes = np.array([0.08 * np.sin(w1 * t), 0.05 * np.sin(w2 * t)])
+            vdes = np.array([0.08 * w1 * np.cos(w1 * t), 0.05 * w2 * np.cos(w2 * t)])
+            F = G + C @ xd
+            u, Fe = U.actuate(s, F, p)
+            if k > 500:
+                err.append(Fe - F)
+            s = rk4(U.deriv, s, u, 800 * (xdes - x) + 40 * (vdes - xd), p, 1e-3)
+        out.append(np.abs(err).max())
+    assert out[0] < 0.5 and out[1] > 5 * out[0]
+
+
 def test_mujoco_trajectory_agrees_with_analytic_under_sea_loop():
     """1 s of the SEA loop holding a moving contact force; the patient holds the arm loosely."""
     pl = U.UHP()
