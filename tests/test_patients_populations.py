@@ -213,3 +213,10 @@ def test_stability_check_detects_an_unstable_patient():
     res = _delayed_pd_residual(np.array([1.0]), np.array([1.5]), np.array([0.7]),
                                np.array([0.3]))
     assert res[0] > 1.0
+
+
+def test_mixture_components_resolve_beside_the_file(tmp_path):
+    (tmp_path / "weak.yaml").write_text("params:\n  strength: 0.1\n")
+    (tmp_path / "clinic.yaml").write_text("mixture: {weak: 1, healthy: 0}\n")
+    pop = make_patient(str(tmp_path / "clinic.yaml"))
+    assert pop.sample_params(np.random.default_rng(0)).strength == 0.1

@@ -9,8 +9,8 @@ file there adds one (no code). A file holds::
       delay_s: {normal: {mean: 0.18, std: 0.04, low: 0.1, high: 0.3}}   # truncated
       ff_gain: 0.8                # a fixed value
     mixture:                      # optional: draw a component population first
-      mild: 0.5                   # (weights are normalised); params then override it
-      severe: 0.5
+      mild: 0.5                   # (weights are normalised); params then override it;
+      severe: 0.5                 # names resolve beside this file, then in configs/patients
 
 Validation (``ValueError`` naming the file, the key and what is allowed): unknown top-level
 keys, unknown parameters, unknown distribution kinds, a distribution whose support leaves
@@ -136,7 +136,10 @@ class Population:
 
     # -- construction --
     @classmethod
-    def from_mapping(cls, name: str, data: Any, where: str, _stack=()) -> "Population":
+    def from_mapping(cls, name: str, data: Any, where: str, _stack=(),
+                     directory: Path | None = None) -> "Population":
+        """Validate a parsed population; mixture components are looked up first in
+        ``directory`` (the file's own folder) and then in ``configs/patients/``."""
         if not isinstance(data, Mapping):
             raise ValueError(f"{where}: a population must be a mapping with keys {list(TOP_KEYS)}")
         unknown = sorted(set(data) - set(TOP_KEYS))
@@ -157,7 +160,9 @@ class Population:
                 raise ValueError(f"{where}: mixture.{comp} weight must be >= 0, got {wgt}")
             if comp in _stack + (name,):
                 raise ValueError(f"{where}: mixture component {comp!r} is circular")
-            mixture[comp] = (wgt, load_population(comp, _stack=_stack + (name,)))
+            local = Path(directory) / f"{comp}.yaml" if directory is not None else None
+            ref = local if local is not None and local.is_file() else comp
+            mixture[comp] = (wgt, load_population(ref, _stack=_stack + (name,)))
             total += wgt
         if mix and total <= 0:
             raise ValueError(f"{where}: mixture weights must not all be 0")
@@ -210,4 +215,4 @@ def load_population(name_or_path: str | Path, _stack=()) -> Population:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML ({exc})") from None
-    return Population.from_mapping(path.stem, data, str(path), _stack)
+    return Population.from_mapping(path.stem, data, str(path), _stack, directory=path.parent)
