@@ -29,6 +29,9 @@ ENVS = {
     "FiveBarCT-v0": dict(plant="five_bar", controller="ct", task="peng_circle"),
     "UHPCT-v0": dict(plant="uhp", controller="ct", task="peng_circle",
                      task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
+    "UHPAAN-v0": dict(plant="uhp", controller="aan", task="peng_circle",
+                      task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
+    "NTUHArmAAN-v0": dict(plant="ntuh_arm", controller="aan", task="chen_window"),
 }
 
 
