@@ -85,7 +85,11 @@ the spring stiffness ``K_m = ∂Q/∂q_m`` (desired extensions clamped to the ±
 the motor torque is spring-torque feed-forward + eq 19's friction model (compensation at the
 reference velocity) + a PD on motor angle with natural frequency ``sea_bandwidth_hz``
 (default 20 Hz, ζ = 1) plus velocity feed-forward keeping the springs' extensions while P_Tr
-moves. Its force step response is tested.
+moves. Measured (tests, ``reproduce.mancisidor``): 10-90 % force rise ≈ 25 ms, −3 dB force
+bandwidth ≈ 12.6 Hz at P_Cn (pantograph locked, 10 N), transparency error < 0.5 N with the
+patient moving at 0.25 m/s (≈ 2 N without the friction compensation). The ±30 mm travel is
+enforced only on the *desired* extensions; mechanical stops are not modelled, so a patient
+who pushes faster than the loop can stretch a spring past 30 mm (the force stays linear).
 
 Sensing (§2, §5): encoders q_m and potentiometers n_SA, n_SB with Gaussian noise
 (σ defaults *ours*). ``measure`` runs the paper's estimators: P_Tr from eqs 5-9 (Newton on
@@ -95,8 +99,15 @@ need differentiated signals, which a memoryless sensor model cannot form. The of
 reproduction (``rehab_envs.reproduce.mancisidor``) uses the full eq 52 with differentiated
 estimates.
 
+MuJoCo twin (:func:`uhp_mjcf`): agrees with the analytic model in kinetic energy (1e-6),
+projected mass matrix and gravity (1e-6), tendon lengths (< 0.1 mm, MuJoCo's helical wrap vs
+eq 3) and spring forces (< 0.03 N·m), and a 1 s closed-loop trajectory (< 2 mm at P_Cn).
+
+Cost: one 1 ms step of ``AssistEnv`` (CT + patient + RK4 + SEA loop + estimator) ≈ 25 µs
+analytic, ≈ 80-130 µs with the MuJoCo backend, on one core of the (shared) dev machine.
+
 Open in the paper (defaults *ours*): motor torque limit, slider range for d1, SEA loop
-gains, sensor noise, healthy hand-force capacity.
+gains, sensor noise, healthy hand-force capacity; no regressor is provided (shape (2, 0)).
 """
 from __future__ import annotations
 
