@@ -20,6 +20,7 @@ sampled by rejection, so every sample lies inside ``[low, high]`` ⊂ the allowe
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -31,7 +32,10 @@ from rehab_envs.patients.impaired import build, impaired_force
 from rehab_envs.patients import layout as L
 from rehab_envs.patients.params import FIELDS, PatientParams
 
-POPULATION_DIR = Path(__file__).resolve().parents[2] / "configs" / "patients"
+#: where named populations live: $REHAB_ENVS_PATIENT_DIR, else the repository's
+#: configs/patients (a source or editable install; a wheel would need the variable)
+POPULATION_DIR = Path(os.environ.get("REHAB_ENVS_PATIENT_DIR")
+                      or Path(__file__).resolve().parents[2] / "configs" / "patients")
 TOP_KEYS = ("description", "params", "mixture")
 DIST_KINDS = ("uniform", "normal")
 
