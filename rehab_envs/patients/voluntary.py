@@ -11,9 +11,10 @@ coordinates (per coordinate i, ``e = x_target − x``, ``ė = ẋ_d − ẋ``)::
   start posture (``plant.kernels.model``). Gains are set as natural frequencies on it, so
   one parameter set means the same on a 2-kg hand plant and a 0.1-kg·m² joint. Gravity is
   not in the internal model (every controller of the suite compensates it).
-- *Why two loops*: a double integrator under a PD with τ = 0.2 s of delay is unstable
-  above ω ≈ 0.4/τ ≈ 2 rad/s (phase margin 76° − 2.06·ωτ for ζ = 1), far below human
-  tracking bandwidth. Humans are stable because muscle visco-elasticity about the
+- *Why two loops*: a double integrator under a delayed PD (``K_p = D0 ω²``, ζ = 1) has
+  gain crossover at 2.06 ω and phase margin 76.3° − 2.06 ωτ (rad → deg), so it drops
+  below 30° at ω ≈ 0.39/τ and is unstable beyond ω ≈ 0.65/τ — 2 and 3.2 rad/s for
+  τ = 0.2 s, far below human tracking bandwidth. Humans are stable because muscle visco-elasticity about the
   commanded (equilibrium) trajectory acts without delay (equilibrium-point control,
   Flash 1987; Shadmehr & Mussa-Ivaldi); the delayed loop only corrects. With ω_i = 2π·1 Hz,
   ω_v = 2π·0.5 Hz is stable for τ up to 0.3 s (checked by simulation in the tests).
