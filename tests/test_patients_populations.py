@@ -178,8 +178,8 @@ def test_readme_tables_are_generated_from_the_code():
         assert f"| {name} |" in text
 
 
-def _delayed_pd_residual(fi, fv, z, tau, T=12.0, dt=1e-3):
-    """Max |x| over the last 3 s after a 1-unit initial error of ẍ = −ω_i²x − 2ζω_iẋ
+def _delayed_pd_residual(fi, fv, z, tau, T=8.0, dt=1e-3):
+    """Max |x| over the last 2 s after a 1-unit initial error of ẍ = −ω_i²x − 2ζω_iẋ
     − ω_v²x(t−τ) − 2ζω_vẋ(t−τ) (the voluntary loop per unit internal-model inertia),
     vectorised over patients."""
     wi, wv = 2 * np.pi * fi, 2 * np.pi * fv
@@ -194,13 +194,13 @@ def _delayed_pd_residual(fi, fv, z, tau, T=12.0, dt=1e-3):
         a = -(wi ** 2 * x + 2 * z * wi * v) - (wv ** 2 * xd + 2 * z * wv * vd)
         x, v = x + v * dt + 0.5 * a * dt * dt, v + a * dt
         hx[k], hv[k] = x, v
-    return np.abs(hx[-3000:]).max(axis=0)
+    return np.abs(hx[-2000:]).max(axis=0)
 
 
 @pytest.mark.parametrize("name", REQUIRED)
 def test_every_sampled_voluntary_loop_is_stable(name):
     """Delay + PD can oscillate; the populations' ranges must not produce such patients:
-    a unit error decays below 1e-3 within 9 s for 100 sampled patients each."""
+    a unit error decays below 1e-3 within 6 s for 100 sampled patients each."""
     pop = make_patient(name)
     ps = [pop.sample_params(np.random.default_rng(s)) for s in range(100)]
     res = _delayed_pd_residual(*(np.array([getattr(p, k) for p in ps]) for k in
