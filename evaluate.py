@@ -441,7 +441,7 @@ def verdict(verdict_rows: dict, names: dict, same: bool = False) -> str:
         if lb not in verdict_rows:
             continue
         wr, dm, dh, terms = verdict_rows[lb]
-        who = names[lb] + (" = the paper's setting" if same else "")
+        who = f"the {names[lb]}"
         finite = {k: v for k, v in terms.items() if np.isfinite(v)}
         if finite and np.isfinite(dm) and dm != 0:
             k = max(finite, key=lambda t: abs(finite[t]))
@@ -459,8 +459,10 @@ def verdict(verdict_rows: dict, names: dict, same: bool = False) -> str:
                        f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}){why}: it does not beat "
                        f"this baseline.")
         else:
-            out.append(f"Against {who} the learned policy is not distinguishable at 95 % "
+            out.append(f"The learned policy is not distinguishable at 95 % from {who} "
                        f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}){why}.")
+    if same:
+        out.append("(The best constant found on training patients is the paper's own setting.)")
     out.append("Return is the training objective (the env's weighted reward terms); whether "
                "a higher return is clinically better depends on those weights — read the "
                "per-metric differences above before drawing conclusions.")

@@ -28,9 +28,9 @@ train:
   progress_bar: true
 
 ppo:
-  learning_rate: 0.0003
-  n_steps: 512             # x 4 envs = 2048 steps per rollout (~13 episodes of ~160 steps)
-  batch_size: 128
+  learning_rate: 0.0006
+  n_steps: 256             # x 4 envs = 1024 steps per rollout (6.4 episodes of 160 steps)
+  batch_size: 64
   n_epochs: 10
   gamma: 0.98              # ~50-step (5 s) horizon
   gae_lambda: 0.95

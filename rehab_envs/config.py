@@ -96,11 +96,11 @@ class TrainConfig:
 class PPOConfig:
     """PPO hyperparameters (stable-baselines3 names)."""
 
-    learning_rate: float = _f(3e-4, gt=0.0, le=1.0)
+    learning_rate: float = _f(6e-4, gt=0.0, le=1.0)
     """Adam step size."""
-    n_steps: int = _f(512, ge=2)
+    n_steps: int = _f(256, ge=2)
     """Steps per env per rollout (rollout = n_steps * n_envs)."""
-    batch_size: int = _f(128, ge=2)
+    batch_size: int = _f(64, ge=2)
     """Minibatch size of the PPO update."""
     n_epochs: int = _f(10, ge=1, le=100)
     """Passes over each rollout."""

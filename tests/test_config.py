@@ -92,7 +92,7 @@ def test_unknown_keys_are_errors(tmp_path):
     ({"env": {"action_period_s": 0.0105}}, r"whole multiple of env\.dt_s"),
     ({"ppo": {"net_arch": []}}, r"ppo\.net_arch must be a non-empty list"),
     ({"ppo": {"net_arch": [64, 0]}}, r"ppo\.net_arch entries must be >= 1"),
-    ({"ppo": {"batch_size": 4096}}, r"ppo\.batch_size must be <= ppo\.n_steps \* train\.n_envs \(2048\)"),
+    ({"ppo": {"batch_size": 4096}}, r"ppo\.batch_size must be <= ppo\.n_steps \* train\.n_envs \(1024\)"),
     ({"train": 3}, r"x\.yaml: train must be a mapping of keys, got int"),
 ])
 def test_bad_values(tmp_path, data, match):

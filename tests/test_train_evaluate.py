@@ -215,6 +215,26 @@ def test_off_policy_resume_restores_replay_buffer(toy, tmp_path, algo, capsys):
     assert factory.load_model(algo, run / "final_model.zip").num_timesteps == 160
 
 
+class _WiderToy(_ToyAssistEnv):
+    def __init__(self):
+        super().__init__()
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
+
+    def _obs(self):
+        return np.append(super()._obs(), np.float32(0.0))
+
+
+def test_model_of_another_env_is_refused(toy, tmp_path, capsys, monkeypatch):
+    run = tmp_path / "run"
+    assert train.main(["--config", str(_tiny_config(tmp_path)), "--out", str(run)]) == 0
+    monkeypatch.setattr(factory, "make_env", lambda cfg, render_mode=None: _WiderToy())
+    capsys.readouterr()
+    assert evaluate.main(["--run", str(run), "--out", str(tmp_path / "e")]) == 2
+    err = capsys.readouterr().err
+    assert "model observation_space (3,) does not match env rehab_envs/FiveBarCT-v0 " \
+           "observation_space (4,)" in err, err
+
+
 def test_bad_input_in_process(toy, tmp_path, capsys):
     cfg = _tiny_config(tmp_path)
     run = tmp_path / "run"
@@ -352,3 +372,41 @@ def test_cli_evaluate_run_without_model(tmp_path):
     r = _run("evaluate.py", "--run", str(run), timeout=180)
     assert r.returncode == 2, r.stderr[-2000:]
     assert "no trained model found (looked for best_model.zip, final_model.zip)" in r.stderr
+
+
+@needs_env
+@pytest.mark.slow
+def test_cli_ctrl_c_saves_a_checkpoint_and_resume_continues(tmp_path):
+    """Ctrl-C: a checkpoint at the interruption, exit 130 with the resume command; the
+    resumed run continues from exactly that timestep count."""
+    import re
+    import signal
+    import time
+
+    run = tmp_path / "run"
+    cfg = yaml.safe_load(_smoke_config(tmp_path).read_text())
+    cfg["train"].update(timesteps=100_000, progress_bar=False)
+    p = tmp_path / "long.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    proc = subprocess.Popen([sys.executable, "train.py", "--config", str(p), "--out", str(run)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 600
+        while not factory.list_checkpoints(run) and time.time() < deadline:
+            time.sleep(0.5)
+        assert factory.list_checkpoints(run), "no checkpoint within 600 s"
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err[-2000:]
+    m = re.search(r"interrupted at (\d+) timesteps", err)
+    assert m and f"python train.py --resume {run}" in err, err[-2000:]
+    steps = int(m.group(1))
+    assert steps in factory.list_checkpoints(run)
+    assert not (run / "final_model.zip").exists()
+    r = _run("train.py", "--resume", str(run), "--timesteps", str(steps + 160))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert f"({steps} timesteps)" in r.stdout and f"{steps} -> {steps + 160} timesteps" in r.stdout
+    assert factory.load_model("ppo", run / "final_model.zip").num_timesteps >= steps + 160
