@@ -455,3 +455,17 @@ def test_env_mujoco_backend_agrees_and_renders():
     assert img.shape == (96, 128, 3) and img.std() > 5
     m.close()
     a.close()
+
+
+def test_regressor_reproduces_the_task_space_model():
+    """Y θ = D̂ a + Ĉ(s, ẋ) v + Ĝ, and a scaled θ gives the mass_scale model."""
+    pl = U.UHP(d1_m=0.06)
+    p = pl.param_array()
+    for s in _random_states(pl, 4):
+        v, a = RNG.normal(0, 0.3, 2), RNG.normal(0, 2.0, 2)
+        _, _, D, C, G = U.model(s, p)
+        Y = U.regressor(s, v, a, p)
+        assert Y.shape == (2, 20)
+        np.testing.assert_allclose(Y @ pl.theta(), D @ a + C @ v + G, rtol=1e-7, atol=1e-9)
+        _, _, D2, C2, G2 = U.model(s, pl.model_param_array(mass_scale=1.3))
+        np.testing.assert_allclose(Y @ pl.theta(1.3), D2 @ a + C2 @ v + G2, rtol=1e-7, atol=1e-9)

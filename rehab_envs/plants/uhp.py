@@ -107,7 +107,7 @@ Cost: one 1 ms step of ``AssistEnv`` (CT + patient + RK4 + SEA loop + estimator)
 analytic, ≈ 80-130 µs with the MuJoCo backend, on one core of the (shared) dev machine.
 
 Open in the paper (defaults *ours*): motor torque limit, slider range for d1, SEA loop
-gains, sensor noise, healthy hand-force capacity; no regressor is provided (shape (2, 0)).
+gains, sensor noise, healthy hand-force capacity.
 """
 from __future__ import annotations
 
@@ -632,8 +632,89 @@ def model(s, p):
 
 
 @njit(cache=True)
+def _ab_columns(phi1, p):
+    """Per inertial parameter j (element k: m_k, I1_k, I2_k, I3_k at 4k..4k+3): its unit
+    contribution to a(φ1), b(φ1), Σ m w and Σ m w' (the model is linear in them)."""
+    phi2, phi3, dphi2, dphi3, Hy, Hw = fourbar(phi1, p)
+    l3, l4, l9 = _L(p, 3), _L(p, 4), _L(p, 9)
+    d1 = p[_P_D1]
+    s1, c1 = math.sin(phi1), math.cos(phi1)
+    s2, c2, s3, c3 = math.sin(phi2), math.cos(phi2), math.sin(phi3), math.cos(phi3)
+    A = np.zeros(20)
+    B = np.zeros(20)
+    MW = np.zeros(20)
+    MDW = np.zeros(20)
+    for k in range(5):
+        lc = p[_P_LCM + k]
+        if k < 3:
+            if k == 0:
+                c = -(l3 - lc)
+            elif k == 1:
+                c = l4 + d1 - lc
+            else:
+                c = l4 + d1 + lc
+            w, dy, dw = c * c1, -c * c1, -c * s1
+            cp, sp, dpsi, jy, jz = c1, s1, 1.0, 3, 2
+        elif k == 3:
+            w = Hw - lc * s3
+            dy = -l9 * c2 * dphi2 + lc * s3 * dphi3
+            dw = -l9 * s2 * dphi2 - lc * c3 * dphi3
+            cp, sp, dpsi, jy, jz = c3, s3, dphi3, 2, 3
+        else:
+            w, dy, dw = lc * c2, -lc * c2 * dphi2, -lc * s2 * dphi2
+            cp, sp, dpsi, jy, jz = c2, s2, dphi2, 3, 2
+        o = 4 * k
+        A[o] = w * w
+        B[o] = dy * dy + dw * dw
+        MW[o] = w
+        MDW[o] = dw
+        B[o + 1] = dpsi * dpsi          # I1: about the normal of π
+        A[o + jy] += cp * cp            # I_y (body y) term of a
+        A[o + jz] += sp * sp            # I_z (body z) term of a
+    return A, B, MW, MDW
+
+
+@njit(cache=True)
 def regressor(s, v, a, p):
-    return np.zeros((2, 0))
+    """Y (2, 20) with ``Y @ theta = D̂ a + Ĉ(s, ẋ) v + Ĝ`` (task space at P_Cn).
+
+    ``theta`` = (m_k, I1_k, I2_k, I3_k) for E1..E5 (:meth:`UHP.theta`): the pantograph model
+    is linear in the element masses and principal moments. Coriolis columns use the same
+    central differences in φ1 as :func:`_panto`.
+    """
+    k_a = amplification(p)
+    l3 = _L(p, 3)
+    al, ph = theta_of_q(s[2], s[3], l3)
+    sa, ca, sp, cp = math.sin(al), math.cos(al), math.sin(ph), math.cos(ph)
+    _, _, _, _, _, _, _, _, A, Ad, t0, t1, det = _panto(s[2], s[3], s[6], s[7], p)
+    i00, i01, i10, i11 = A[3] / det, -A[1] / det, -A[2] / det, A[0] / det
+    ua0, ua1 = i00 * a[0] + i01 * a[1], i10 * a[0] + i11 * a[1]
+    uv0, uv1 = i00 * v[0] + i01 * v[1], i10 * v[0] + i11 * v[1]
+    hv0, hv1 = Ad[0] * uv0 + Ad[1] * uv1, Ad[2] * uv0 + Ad[3] * uv1
+    h0, h1 = i00 * hv0 + i01 * hv1, i10 * hv0 + i11 * hv1
+    Ac, Bc, MW, MDW = _ab_columns(ph, p)
+    Ap, Bp, _, _ = _ab_columns(ph + _FD_H, p)
+    Am, Bm, _, _ = _ab_columns(ph - _FD_H, p)
+    g = p[_P_G]
+    Y = np.empty((2, 20))
+    kk = k_a * k_a
+    for j in range(20):
+        da = (Ap[j] - Am[j]) / (2.0 * _FD_H)
+        db = (Bp[j] - Bm[j]) / (2.0 * _FD_H)
+        w0 = (Ac[j] * (ua0 - h0) + 0.5 * da * (t1 * uv0 + t0 * uv1)) / kk + g * MW[j] * sa / k_a
+        w1 = (Bc[j] * (ua1 - h1) + (-0.5 * da * t0 * uv0 + 0.5 * db * t1 * uv1)) / kk \
+            - g * MDW[j] * ca / k_a
+        Y[0, j] = i00 * w0 + i10 * w1        # A⁻ᵀ w
+        Y[1, j] = i01 * w0 + i11 * w1
+    return Y
+
+
+def theta(params: "UHPParams", mass_scale: float = 1.0) -> np.ndarray:
+    """The 20 inertial parameters of :func:`regressor`: (m, I1, I2, I3) of E1..E5."""
+    out = []
+    for m, I in zip(params.mass_kg, params.inertia_kgm2):
+        out += [m, *I]
+    return np.asarray(out, float) * mass_scale
 
 
 @njit(cache=True)
@@ -989,6 +1070,10 @@ class UHP:
         if not (np.isfinite(mass_scale) and mass_scale >= 0):
             raise ValueError(f"UHP.model_param_array: mass_scale must be >= 0, got {mass_scale}")
         return param_array(self.params, mass_scale=mass_scale)
+
+    def theta(self, mass_scale: float = 1.0) -> np.ndarray:
+        """Inertial parameters matching :func:`regressor` (model error via ``mass_scale``)."""
+        return theta(self.params, mass_scale)
 
     def equilibrium_motor_angles(self, q, f_h=(0.0, 0.0)) -> np.ndarray:
         """Motor angles at which the springs hold the pantograph still at q = (x_Tr, y_Tr)
