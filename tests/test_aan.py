@@ -263,7 +263,10 @@ def test_eq21_coupling_drift_of_unassisted_joints():
     task = ElbowShoulderRotation()
     out = {}
     for cpl in ("paper", "consistent"):
-        log = closed_loop(plant, AANController(mode="aan", coupling=cpl), task, 2.0)
+        # switch="desired": with a motionless patient eq 24 hinges on the sign of
+        # round-off velocities, which would hide the coupling effect under test
+        log = closed_loop(plant, AANController(mode="aan", coupling=cpl, switch="desired"),
+                          task, 2.0)
         assert log["diag"][:, 2:4].mean() > 0.9
         assert np.abs(log["des"][:, 2:4] - log["x"][:, 2:4]).max() < 0.05
         out[cpl] = np.abs(log["x"][:, 1] - log["x"][0, 1]).max()

@@ -175,10 +175,12 @@ def test_measured_torque_round_trip_eqs_2_to_5():
     for q, qd in states(6, seed=6):
         s = np.concatenate([q, qd])
         fh = RNG.normal(size=4) * 5
-        tau = na.measure(s, fh, P, np.zeros(12))
-        np.testing.assert_allclose(tau, fh - na.gravity_torque(q, P), atol=1e-10)
+        tau_int = fh - na.gravity_torque(q, P)
+        np.testing.assert_allclose(na.measure(s, fh, P, np.zeros(12)), tau_int, atol=1e-10)
+        # the full path (measure skips it for ideal sensors): synthesise, then eqs 2-5
+        w = na.sensor_wrenches(q, tau_int, P)
+        np.testing.assert_allclose(na.torque_from_sensors(q, w, P), tau_int, atol=1e-10)
         # both sensors carry load (not a trivial split)
-        w = na.sensor_wrenches(q, fh - na.gravity_torque(q, P), P)
         assert np.linalg.norm(w[:6]) > 1e-6 and np.linalg.norm(w[6:]) > 1e-6
 
 
@@ -199,6 +201,9 @@ def test_sensor_bias_and_noise_enter_the_measurement():
     biased = na.measure(s, np.ones(4), p, np.zeros(12))
     assert np.abs(biased - clean).max() > 1e-3
     n = np.random.default_rng(1).normal(size=12)
+    # zero bias and noise through the full path equals the ideal shortcut
+    p0 = na.param_array(na.NTUHArmParams(sensor_force_noise_n=0.5))
+    np.testing.assert_allclose(na.measure(s, np.ones(4), p0, np.zeros(12)), clean, atol=1e-10)
     d1 = na.measure(s, np.ones(4), p, n) - biased
     d2 = na.measure(s, np.ones(4), p, 2 * n) - biased
     np.testing.assert_allclose(d2, 2 * d1, atol=1e-12)      # linear in the noise

@@ -368,6 +368,8 @@ def mass_matrix_and_derivs(q, p, want_derivs):
     dJw = np.zeros((3, 4))
     I = np.zeros((3, 3))
     dI = np.zeros((3, 3))
+    IJ = np.zeros((3, 4))
+    dIJ = np.zeros((3, 4))
     mass = np.empty(2)
     mass[0], mass[1] = p[P_UA], p[P_FA]
     for l in range(2):
@@ -390,13 +392,15 @@ def mass_matrix_and_derivs(q, p, want_derivs):
             vx, vy, vz = _cr(zx, zy, zz, cx - O[i, 0], cy - O[i, 1], cz - O[i, 2])
             Jv[l, 0, i], Jv[l, 1, i], Jv[l, 2, i] = vx, vy, vz
             Jw[0, i], Jw[1, i], Jw[2, i] = zx, zy, zz
+        # IJ = I Jw (3 x nl), so each entry below is a 3-term dot product
+        for k in range(3):
+            for i in range(nl):
+                IJ[k, i] = I[k, 0] * Jw[0, i] + I[k, 1] * Jw[1, i] + I[k, 2] * Jw[2, i]
         for i in range(nl):
             for j in range(nl):
                 acc = 0.0
                 for k in range(3):
-                    acc += m * Jv[l, k, i] * Jv[l, k, j]
-                    for r in range(3):
-                        acc += Jw[k, i] * I[k, r] * Jw[r, j]
+                    acc += m * Jv[l, k, i] * Jv[l, k, j] + Jw[k, i] * IJ[k, j]
                 M[i, j] += acc
         if not want_derivs:
             continue
@@ -413,25 +417,25 @@ def mass_matrix_and_derivs(q, p, want_derivs):
                 else:
                     rx, ry, rz = _cr(kx, ky, kz, cx - O[kq, 0], cy - O[kq, 1], cz - O[kq, 2])
                     dJv[0, i], dJv[1, i], dJv[2, i] = _cr(zx, zy, zz, rx, ry, rz)
-            # dI = S I − I S, S = [k]×:  (S I)[a,b] = (k × I[:,b])[a]
+            # dI = S I − I S, S = [k]×:  (S I)[:, b] = k × I[:, b];  (I S)[a, :] = −k × I[a, :]
             for b in range(3):
                 ux, uy, uz = _cr(kx, ky, kz, I[0, b], I[1, b], I[2, b])
                 dI[0, b], dI[1, b], dI[2, b] = ux, uy, uz
             for a in range(3):
-                # (I S)[a, :] = −(k × I[a, :]) since I S = −(S I)ᵀ for symmetric I
                 ux, uy, uz = _cr(kx, ky, kz, I[a, 0], I[a, 1], I[a, 2])
                 dI[a, 0] += ux
                 dI[a, 1] += uy
                 dI[a, 2] += uz
+            for k in range(3):
+                for i in range(nl):
+                    dIJ[k, i] = dI[k, 0] * Jw[0, i] + dI[k, 1] * Jw[1, i] + dI[k, 2] * Jw[2, i]
             for i in range(nl):
                 for j in range(i, nl):
                     acc = 0.0
                     for k in range(3):
-                        acc += m * (dJv[k, i] * Jv[l, k, j] + Jv[l, k, i] * dJv[k, j])
-                        for r in range(3):
-                            acc += (dJw[k, i] * I[k, r] * Jw[r, j]
-                                    + Jw[k, i] * dI[k, r] * Jw[r, j]
-                                    + Jw[k, i] * I[k, r] * dJw[r, j])
+                        acc += (m * (dJv[k, i] * Jv[l, k, j] + Jv[l, k, i] * dJv[k, j])
+                                + dJw[k, i] * IJ[k, j] + Jw[k, i] * dIJ[k, j]
+                                + IJ[k, i] * dJw[k, j])
                     dM[kq, i, j] += acc
                     if j != i:
                         dM[kq, j, i] += acc
@@ -554,17 +558,21 @@ def deriv(s, u, f_h, p):
     """ṡ: ``(M_h + J_r) θ̈ = τ_robot + f_h − C θ̇ − G_h − F − τ_lim``."""
     q = s[:4]
     qd = s[4:8]
-    M, C, G = arm_dynamics(q, qd, p)
+    M, dM, Jv, mass = mass_matrix_and_derivs(q, p, True)
     fr = friction(qd, p)
     lim = limit_torque(q, qd, p)
     tr = robot_to_human_torque(u)
     rhs = np.empty(4)
+    g = p[P_G]
     for i in range(4):
         M[i, i] += p[P_RJ + i]
-        acc = tr[i] + f_h[i] - G[i] - fr[i] - lim[i]
+        # C θ̇ = Σ_k θ̇_k (∂_k M) θ̇ − ½ [θ̇ᵀ (∂_i M) θ̇]_i  (the Christoffel form, contracted)
+        cq = 0.0
         for j in range(4):
-            acc -= C[i, j] * qd[j]
-        rhs[i] = acc
+            for k in range(4):
+                cq += (dM[k, i, j] - 0.5 * dM[i, j, k]) * qd[j] * qd[k]
+        Gi = g * (mass[0] * Jv[0, 2, i] + mass[1] * Jv[1, 2, i])
+        rhs[i] = tr[i] + f_h[i] - Gi - fr[i] - lim[i] - cq
     qdd = solve(M, rhs)
     out = np.empty(8)
     out[:4] = qd
@@ -703,7 +711,15 @@ def interaction_torque(s, f_h, p):
 def measure(s, f_h, p, noise):
     """The measured human torque (eqs 2–5) with bias and ``noise`` (12 standard normals)."""
     q = s[:4]
-    w = sensor_wrenches(q, interaction_torque(s, f_h, p), p)
+    tau_int = interaction_torque(s, f_h, p)
+    exact = p[P_NF] == 0.0 and p[P_NT] == 0.0
+    for k in range(12):
+        exact = exact and p[P_BIAS + k] == 0.0
+    if exact:
+        # ideal sensors: eqs 2-5 return τ_int exactly (round trip tested to 1e-10), so the
+        # 1 kHz loop skips the wrench synthesis (about 8 µs per step)
+        return tau_int
+    w = sensor_wrenches(q, tau_int, p)
     for k in range(12):
         std = p[P_NF] if (k % 6) < 3 else p[P_NT]
         w[k] += p[P_BIAS + k] + std * noise[k]
