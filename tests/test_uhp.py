@@ -48,7 +48,8 @@ def test_table1_parameters_and_protocol():
 
 @pytest.mark.parametrize("kw, match", [(dict(d1_m=0.5), "d1_m"), (dict(mass_kg=(1, 1, 1, 1, -1)), "masses"),
                                        (dict(l5_m=0.7), "l5 = l3 \\+ l4"), (dict(bogus=1), "allowed fields"),
-                                       (dict(spring_k_n_per_m=0.0), "spring_k")])
+                                       (dict(spring_k_n_per_m=0.0), "spring_k"),
+                                       (dict(spring_preload_m=(0.03, 0.03)), "spring_preload_m")])
 def test_bad_parameters_raise(kw, match):
     with pytest.raises(ValueError, match=match):
         U.UHP(**kw)

@@ -178,6 +178,13 @@ class UHPParams:
         for name, v in pos.items():
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"UHPParams.{name} must be finite and > 0, got {v}")
+        for name, n_ in (("motor_inertia_kgm2", 2), ("motor_viscous_nms_per_rad", 2),
+                         ("motor_coulomb_nm", 2), ("motor_tanh_beta_s_per_rad", 2),
+                         ("spring_preload_m", 4)):
+            v = np.asarray(getattr(self, name), float)
+            if v.shape != (n_,) or not np.all(np.isfinite(v)) or np.any(v < 0):
+                raise ValueError(f"UHPParams.{name} needs {n_} finite values >= 0, got "
+                                 f"{getattr(self, name)}")
         lo, hi = self.d1_range_m
         if not (lo <= self.d1_m <= hi):
             raise ValueError(f"UHPParams.d1_m must be within the slider range {self.d1_range_m} m, "
