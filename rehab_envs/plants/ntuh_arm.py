@@ -952,7 +952,10 @@ def ntuh_arm_mjcf(par: NTUHArmParams, timestep_s: float = 0.001) -> str:
   <visual><global offwidth="640" offheight="480"/></visual>
   <worldbody>
     <light pos="0 -1 2" dir="0 0.5 -1"/>
+    <!-- "top" is the env's default view: behind and above the patient, looking forward -->
+    <camera name="top" pos="0.15 -1.1 0.45" xyaxes="1 0 0 0 0.3 1"/>
     <camera name="side" pos="1.4 0.3 0.2" xyaxes="0 1 0 0 0 1"/>
+    <geom type="capsule" fromto="-0.2 0 0 -0.2 0 -0.5" size="0.12" rgba="0.4 0.5 0.7 1" contype="0" conaffinity="0"/>
     <geom type="sphere" size="0.05" rgba="{skin}" contype="0" conaffinity="0"/>
     <body name="link1" quat="{fmt(q1)}">
       {j[0]}
