@@ -12,10 +12,12 @@ PLANTS = {
     "five_bar": "rehab_envs.plants.five_bar:FiveBar",
     "ntuh_arm": "rehab_envs.plants.ntuh_arm:NTUHArm",
     "uhp": "rehab_envs.plants.uhp:UHP",
+    "rrr": "rehab_envs.plants.rrr:RRR",
 }
 CONTROLLERS = {
     "ct": "rehab_envs.controllers.computed_torque:ComputedTorque",
     "aan": "rehab_envs.controllers.aan:AANController",
+    "region": "rehab_envs.controllers.region:RegionController",
 }
 TASKS = {
     "peng_circle": "rehab_envs.tasks.circle:PengCircle",
@@ -23,15 +25,27 @@ TASKS = {
     "chen_shoulder": "rehab_envs.tasks.spline:ClinicalShoulder",
     "chen_elbow": "rehab_envs.tasks.spline:ClinicalElbow",
     "chen_elbow_rotation": "rehab_envs.tasks.spline:ElbowShoulderRotation",
+    "zhang_circle": "rehab_envs.tasks.zhang:ZhangCircle",
+    "zhang_line": "rehab_envs.tasks.zhang:ZhangLine",
 }
 # env id (without the namespace) -> default constructor kwargs of AssistEnv
 ENVS = {
-    "FiveBarCT-v0": dict(plant="five_bar", controller="ct", task="peng_circle"),
+    # RL episodes start on the path (the paper's centre start is for reproduction) and the
+    # gain scales the whole CT force so that g = 0 is transparent, g = 1 Peng's controller.
+    "FiveBarCT-v0": dict(plant="five_bar", controller="ct", task="peng_circle",
+                         task_kwargs=dict(start="on_path"),
+                         controller_kwargs=dict(scale_feedforward=True)),
     "UHPCT-v0": dict(plant="uhp", controller="ct", task="peng_circle",
                      task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
     "UHPAAN-v0": dict(plant="uhp", controller="aan", task="peng_circle",
                       task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
     "NTUHArmAAN-v0": dict(plant="ntuh_arm", controller="aan", task="chen_window"),
+    # Zhang & Cheah: the paper's circle leaves the RRR's reach (r = 0.25 m keeps it inside);
+    # k1 = 5e3 (paper 5e4) keeps the sampled 1 kHz loop stable (α·max k_p·dt = 0.37, 3.7 at 5e4)
+    "RRRRegion-v0": dict(plant="rrr", controller="region", task="zhang_circle",
+                         task_kwargs=dict(radius_m=0.25), controller_kwargs=dict(k1=5e3)),
+    "FiveBarRegion-v0": dict(plant="five_bar", controller="region", task="zhang_line",
+                             controller_kwargs=dict(preset="experiment")),
 }
 
 

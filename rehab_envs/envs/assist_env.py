@@ -21,7 +21,9 @@ Observation (float32; ``env.unwrapped.observation_fields()`` gives name, size, u
 Reward (named terms, weights in ``reward_weights``; their weighted sum is the reward)
     ``tracking``   −mean(max(‖e‖ − tol, 0)) / tol over the period (assist-as-needed band);
     ``assistance`` −mean robot force ‖F_eff‖ / ‖patient capacity‖ (less help is better);
-    ``patient``    +mean positive patient power / (capacity · v_ref) (reward own effort);
+    ``patient``    +mean positive *voluntary* patient power / (capacity · v_ref) (reward own
+                   effort; tremor and spastic reflexes are not effort — a patient model
+                   that reports ``voluntary_power_w`` is rewarded for that, else f_hᵀẋ);
     ``safety``     −number of safety events in the period.
 
 Episode
@@ -154,6 +156,10 @@ class AssistEnv(gym.Env):
         self._hi = np.asarray(self.controller.assist_high, float)
         k = self._lo.shape[0]
         self._cap = float(np.linalg.norm(self.plant.human_capacity))
+        # the patient's *own* work: a patient that reports its voluntary power (without
+        # tremor and spastic reflex) is rewarded for that, otherwise for f_hᵀẋ
+        names = tuple(self.patient.diag_names)
+        self._vol_col = names.index("voluntary_power_w") if "voluntary_power_w" in names else None
         self._v_ref = getattr(self.task, "speed_ref", None) or self._path_speed()
 
         self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), dtype=np.float32)
@@ -264,6 +270,9 @@ class AssistEnv(gym.Env):
         level = float(np.mean((self._assist - self._lo) / (self._hi - self._lo)))
         stats = self._acc.add(log, self.plant.dim, self.error_tolerance, self._assist, level,
                               safety)
+        if self._vol_col is not None:
+            pv = blk["pdiag"][:, self._vol_col]
+            stats["patient_pos_power"] = float(np.clip(pv, 0.0, None).mean()) if done else 0.0
         if self._diag_sums is not None and done:
             for key, v in self.controller.summarise_diag(blk, self._assist).items():
                 self._diag_sums[key] = self._diag_sums.get(key, 0.0) + v
