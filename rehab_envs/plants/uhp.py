@@ -776,7 +776,7 @@ def sea_loop(s, F_cmd, p):
     Q = np.zeros(2)
     tau_s = np.zeros(2)
     Km = np.zeros((2, 2))        # ∂Q/∂q_m (all springs treated taut)
-    Kq = np.zeros((2, 2))        # ∂Q/∂q (without the small tension-curvature term)
+    Kq = np.zeros((2, 2))        # ∂Q/∂q without the pretension T·∂²n/∂q² term (≈ 12 %; the PD absorbs it)
     for i in range(4):
         _, _, _, _, _, j, sig, _ = _spring_geom(i, p)
         tau_s[j] += T[i] * sig * r1

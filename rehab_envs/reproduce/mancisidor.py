@@ -245,22 +245,26 @@ def run(out_dir: Path, duration_s: float = DURATION_S) -> list[Row]:
                          "travel, and below every pretension l_0i (31-38 mm), so no cable slackens "
                          "in the safe force range — consistent with reading l_0i as pretension."))
     s_lock = plant.initial_state(np.zeros(2), np.zeros(2))
-    Mq, Cq, Gq = U.joint_space_model(s_lock, p)
     h = 1e-5
-    Kq = np.zeros((2, 2))
+    Ks = np.zeros((2, 2))       # springs (incl. pretension's transverse stiffness)
+    Kg = np.zeros((2, 2))       # gravity (inverted pendulum: negative)
     for c in range(2):
         sp, sm = s_lock.copy(), s_lock.copy()
         sp[2 + c] += h
         sm[2 + c] -= h
-        Kq[:, c] = -((U.spring_forces(sp, p)[2] - U.gravity_q(sp[2], sp[3], p))
-                     - (U.spring_forces(sm, p)[2] - U.gravity_q(sm[2], sm[3], p))) / (2 * h)
+        Ks[:, c] = -(U.spring_forces(sp, p)[2] - U.spring_forces(sm, p)[2]) / (2 * h)
+        Kg[:, c] = (U.gravity_q(sp[2], sp[3], p) - U.gravity_q(sm[2], sm[3], p)) / (2 * h)
+    Kq = Ks + Kg
     K_contact = np.linalg.eigvalsh(0.5 * (Kq + Kq.T)) / k_a ** 2
     rows.append(Row(PAPER, "contact stiffness, motors locked (min eig)", 400.0,
                     float(K_contact.min()), "N/m", rel_tol=0.05,
-                    note="Springs (2 × 4000 N/m per axis, seen through k_a²) minus the inverted-"
-                         "pendulum gravity term. The paper's 400 N/m is a safety limit on the "
-                         "rendered impedance, not a property of the hardware: with the motors "
-                         "locked the UHP is ~1.8x stiffer, so the controller must soften it."))
+                    note=f"At P_Tr: springs {Ks[0, 0]:.0f} N/m in x (2 × 4000 N/m along the "
+                         f"cable plus the pretensioned transverse cables' T/l, mostly the short "
+                         f"lower ones), gravity {Kg[0, 0]:.0f} N/m (the top-heavy bar is an "
+                         f"inverted pendulum); divided by k_a² = {k_a ** 2:.2f}. The paper's "
+                         "400 N/m is a safety limit on the impedance the controller renders, not "
+                         f"a hardware property: with the motors locked the UHP is "
+                         f"{K_contact.min() / 400:.1f}x stiffer, so a safe controller must soften it."))
 
     # ---- inner SEA force loop (ours; the paper gives no controller) ----------------------
     freqs = np.array([1.0, 5.0, 8.0, 10.0, 12.0, 14.0, 16.0, 20.0, 30.0])
