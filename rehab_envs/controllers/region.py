@@ -491,6 +491,28 @@ class RegionController:
             self.assist_high = np.array([a_h_max_m])
             self.assist_default = np.array([cfg["a_h_m"]])
 
+    # -- episode metrics (AssistEnv hooks; DESIGN.md §7) --
+    def summarise_diag(self, blk: dict, assist) -> dict[str, float]:
+        """Additive sums over one block of log rows (``blk`` = LogLayout.split of the log)."""
+        d = blk["cdiag"]
+        reg = d[:, DIAG_NAMES.index("region")]
+        e_r = d[:, DIAG_NAMES.index("e_r")]
+        e_v = np.linalg.norm(blk["xdot"] - blk["xdot_des"], axis=1)
+        return {"n_hdr": float(np.sum(reg == 0)), "n_rdr": float(np.sum(reg == 1)),
+                "n_ssr": float(np.sum(reg == 2)), "sum_e_r2": float(np.sum(e_r ** 2)),
+                "sum_e_v2": float(np.sum(e_v ** 2)),
+                "safety_stop_events": float(np.sum(d[:, DIAG_NAMES.index("safety")]))}
+
+    def finalise_diag(self, sums: dict, n: int, dt: float) -> dict[str, float]:
+        """Episode summary: Zhang & Cheah's RMS e_r, e_v (Table I), time per region, events."""
+        n = max(int(n), 1)
+        return {"rms_region_error": math.sqrt(sums.get("sum_e_r2", 0.0) / n),
+                "rms_velocity_error": math.sqrt(sums.get("sum_e_v2", 0.0) / n),
+                "time_frac_human_dominant": sums.get("n_hdr", 0.0) / n,
+                "time_frac_robot_dominant": sums.get("n_rdr", 0.0) / n,
+                "time_frac_safety_stop": sums.get("n_ssr", 0.0) / n,
+                "safety_stop_events": sums.get("safety_stop_events", 0.0)}
+
     def radii(self, a_h: float | None = None, a: float | None = None) -> tuple[float, float]:
         """(a_i, a_r) in metres for the current parameters."""
         c = self.cfg
