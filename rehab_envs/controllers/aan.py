@@ -20,8 +20,10 @@ hand of the five-bar, the 3-D end effector of the RRR), through ``model(s, model
 4. Switching, eq 24: ``k_si = 1 if θ̇_hi (θ_di − θ_hi) > 0 else 0`` — assist only while
    the patient moves toward the trajectory point he lags behind (θ_h, θ̇_h measured). So k_s
    is 0 whenever the patient is at or ahead of the trajectory in his direction of motion.
-   A standing patient (θ̇_h = 0) gets no assistance under the printed law; the variant
-   ``switch="desired"`` uses θ̇_d in place of θ̇_h (lagging in the *trajectory's* direction).
+   A standing patient (θ̇_h = 0) gets no assistance under the printed law, and a relaxed
+   one is assisted or not depending on the sign of round-off-level velocities (tested:
+   the printed law is fragile for a motionless patient); the variant ``switch="desired"``
+   uses θ̇_d in place of θ̇_h (lagging in the *trajectory's* direction).
    The continuous alternative multiplies by an assist weight w ∈ [0, 1]:
    ``K_s = w · diag(k_si)`` (``switch="off"``: ``K_s = w I``, the weight in place of the
    binary switch).
