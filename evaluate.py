@@ -489,12 +489,12 @@ def reproduce(name: str, out_dir: Path) -> int:
     t0 = time.perf_counter()
     rows = mod.run(out_dir)
     path = write_reproduction(rows, out_dir)
-    widths = [max(len(c), 10) for c in COLUMNS]
-    print(" | ".join(c.ljust(w) for c, w in zip(COLUMNS, widths)))
-    for r in rows:
-        pv = "" if r.paper_value is None else f"{r.paper_value:.6g}"
-        cells = [r.paper, r.quantity, pv, f"{r.simulated_value:.6g}", r.unit, r.status]
-        print(" | ".join(str(c).ljust(w) for c, w in zip(cells, widths)))
+    table = [list(COLUMNS)] + [
+        [r.paper, r.quantity, "" if r.paper_value is None else f"{r.paper_value:.6g}",
+         f"{r.simulated_value:.6g}", r.unit, r.status] for r in rows]
+    widths = [max(len(str(row[i])) for row in table) for i in range(len(COLUMNS))]
+    for row in table:
+        print(" | ".join(str(c).ljust(w) for c, w in zip(row, widths)).rstrip())
     print(f"wrote {path} ({time.perf_counter() - t0:.1f} s)")
     return 0
 

@@ -187,7 +187,7 @@ def load_model(algo: str, path: Path, env=None):
         raise ValueError(f"model file {path} not found")
     try:
         return _algo_class(algo).load(str(path), env=env, device="cpu")
-    except (ValueError, KeyError, RuntimeError, pickle.UnpicklingError, OSError) as e:
+    except Exception as e:  # SB3 raises many types here; all mean "not this model"
         raise ValueError(f"{path}: cannot load as a {algo.upper()} model "
                          f"(wrong algorithm, or a corrupt or mismatched file): {e}") from None
 

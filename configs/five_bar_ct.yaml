@@ -72,4 +72,4 @@ evaluate:
   episodes: 20
   sweep_points: 5
   search_points: 11
-  search_patients: 8
+  search_patients: 16

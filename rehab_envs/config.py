@@ -192,7 +192,7 @@ class EvaluateConfig:
     search_points: int = _f(11, ge=2, le=1001)
     """Best-constant search: grid size over the assistance range (then refined to half the
     grid spacing around the best grid point)."""
-    search_patients: int = _f(8, ge=1, le=10_000)
+    search_patients: int = _f(16, ge=1, le=10_000)
     """Training patients the best-constant search is scored on (mean return)."""
 
 

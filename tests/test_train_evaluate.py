@@ -213,6 +213,8 @@ def test_off_policy_resume_restores_replay_buffer(toy, tmp_path, algo, capsys):
     assert train.main(["--resume", str(run)]) == 0
     assert "warning: no replay buffer" not in capsys.readouterr().err
     assert factory.load_model(algo, run / "final_model.zip").num_timesteps == 160
+    with pytest.raises(ValueError, match="cannot load as a PPO model"):
+        factory.load_model("ppo", run / "final_model.zip")
 
 
 class _WiderToy(_ToyAssistEnv):
@@ -410,3 +412,16 @@ def test_cli_ctrl_c_saves_a_checkpoint_and_resume_continues(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     assert f"({steps} timesteps)" in r.stdout and f"{steps} -> {steps + 160} timesteps" in r.stdout
     assert factory.load_model("ppo", run / "final_model.zip").num_timesteps >= steps + 160
+
+
+@needs_env
+@pytest.mark.slow
+def test_cli_reproduce_writes_the_table(tmp_path):
+    """``--reproduce peng``: the paper module's rows become reproduction.csv and stdout."""
+    r = _run("evaluate.py", "--reproduce", "peng", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = (tmp_path / "reproduction.csv").read_text().splitlines()
+    assert lines[0] == "paper,quantity,paper_value,simulated_value,unit,status"
+    assert len(lines) > 1 and all(ln.startswith("peng,") for ln in lines[1:])
+    assert r.stdout.splitlines()[0].startswith("paper | quantity")
+    assert len([ln for ln in r.stdout.splitlines() if ln.startswith("peng ")]) == len(lines) - 1
