@@ -10,7 +10,12 @@ import os
 
 from gymnasium.envs.registration import register, registry as _gym_registry
 
-from rehab_envs import registry
+from rehab_envs.core.cache import configure_numba_cache
+
+# before any kernel module is imported: numba's cache keyed by the package's sources
+configure_numba_cache()
+
+from rehab_envs import registry  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -66,6 +66,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.cache import PACKAGE, cache_root, hash_files, source_digest
+
 
 @dataclass(frozen=True)
 class LogLayout:
@@ -183,27 +185,18 @@ def _where(fn, slot: str) -> tuple[str, str]:
 
 
 def _source_digest(modules) -> str:
-    """Hash of the package's own sources and of any other module a kernel comes from."""
-    h = hashlib.sha256(_LOOP_SOURCE.encode())
-    pkg = Path(__file__).resolve().parents[1]
-    files = sorted(pkg.rglob("*.py"))
+    """The package's source digest, extended by any module outside it a kernel comes from."""
+    outside = []
     for mod in sorted(set(modules)):
         f = getattr(sys.modules[mod], "__file__", None)
-        if f and not Path(f).resolve().is_relative_to(pkg):
-            files.append(Path(f))
-    for f in files:
-        h.update(str(f.relative_to(f.anchor)).encode())
-        h.update(f.read_bytes())
-    import numba
-    h.update(numba.__version__.encode())
-    return h.hexdigest()[:20]
+        if f and not Path(f).resolve().is_relative_to(PACKAGE):
+            outside.append(Path(f))
+    return hash_files(outside, (source_digest() + _LOOP_SOURCE).encode())
 
 
 def cache_dir() -> Path:
-    """Where generated loops (and numba's cache of them) live: $REHAB_ENVS_CACHE_DIR or
-    ~/.cache/rehab_envs/kernels."""
-    d = os.environ.get("REHAB_ENVS_CACHE_DIR") or Path.home() / ".cache" / "rehab_envs" / "kernels"
-    return Path(d)
+    """Where generated loops live: ``<cache_root>/kernels`` (see :mod:`rehab_envs.core.cache`)."""
+    return cache_root() / "kernels"
 
 
 def _remove_stale(d: Path, prefix: str, keep: str) -> None:

@@ -133,38 +133,6 @@ def impaired_force(t, x, xdot, des, F_robot, pat_p, mem, noise, dt):
     return f_h, diag
 
 
-def _flush_if_dependencies_changed() -> None:
-    """Numba keys a function's disk cache on its *own* file only, so an edit to a condition
-    module (or to the layout, whose offsets are compiled in) would leave a stale
-    ``impaired_force``. Keep a digest of those sources beside the cache and flush the
-    cache when it changes."""
-    import hashlib
-    import sys
-    from pathlib import Path
-    names = ("layout", "voluntary", "slacking", "tremor", "spasticity", "fatigue",
-             "wrong_intent", "impaired")
-    h = hashlib.sha256()
-    for n in names:
-        h.update(Path(sys.modules[f"rehab_envs.patients.{n}"].__file__).read_bytes())
-    digest = h.hexdigest()
-    cache = getattr(impaired_force, "_cache", None)
-    locator = getattr(getattr(cache, "_impl", None), "locator", None)
-    if cache is None or locator is None:   # numba internals changed: nothing to do
-        return
-    stamp = Path(locator.get_cache_path()) / "impaired_force.deps"
-    try:
-        if stamp.exists() and stamp.read_text() == digest:
-            return
-        cache.flush()
-        stamp.parent.mkdir(parents=True, exist_ok=True)
-        stamp.write_text(digest)
-    except OSError:
-        pass
-
-
-_flush_if_dependencies_changed()
-
-
 def internal_model_mass(plant, task) -> np.ndarray:
     """diag of the plant's task-space inertia at the task's start (the patient's D0)."""
     x0, xd0 = task.start()
