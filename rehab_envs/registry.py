@@ -39,6 +39,10 @@ ENVS = {
                      task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
     "UHPAAN-v0": dict(plant="uhp", controller="aan", task="peng_circle",
                       task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
+    # k1 = 5e3 as for RRRRegion: keeps the sampled 1 kHz reference loop stable
+    "UHPRegion-v0": dict(plant="uhp", controller="region", task="peng_circle",
+                         task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path"),
+                         controller_kwargs=dict(k1=5e3)),
     "NTUHArmAAN-v0": dict(plant="ntuh_arm", controller="aan", task="chen_window"),
     # Zhang & Cheah: the paper's circle leaves the RRR's reach (r = 0.25 m keeps it inside);
     # k1 = 5e3 (paper 5e4) keeps the sampled 1 kHz loop stable (α·max k_p·dt = 0.37, 3.7 at 5e4)
