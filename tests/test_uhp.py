@@ -431,7 +431,7 @@ def test_mujoco_trajectory_agrees_with_analytic_under_sea_loop():
         err.append(np.linalg.norm(xs[0] - xs[1]))
     x_an = U.observe(sa, p)[0]
     assert np.linalg.norm(x_an - U.observe(s, p)[0]) > 0.02     # it did move
-    assert max(err) < 2e-3                                        # m at P_Cn
+    assert max(err) < 5e-4                                        # m at P_Cn (0.15 mm seen)
 
 
 @pytest.mark.slow    # compiles the composed loop (~20 s) unless numba's cache is warm

@@ -101,7 +101,8 @@ estimates.
 
 MuJoCo twin (:func:`uhp_mjcf`): agrees with the analytic model in kinetic energy (1e-6),
 projected mass matrix and gravity (1e-6), tendon lengths (< 0.1 mm, MuJoCo's helical wrap vs
-eq 3) and spring forces (< 0.03 N·m), and a 1 s closed-loop trajectory (< 2 mm at P_Cn).
+eq 3) and spring forces (< 0.03 N·m), and a 1 s closed-loop trajectory (0.15 mm at P_Cn
+over 85 mm of travel).
 
 Cost: one 1 ms step of ``AssistEnv`` (CT + patient + RK4 + SEA loop + estimator) ≈ 25 µs
 analytic, ≈ 80-130 µs with the MuJoCo backend, on one core of the (shared) dev machine.
