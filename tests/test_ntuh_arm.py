@@ -284,3 +284,21 @@ def test_plant_protocol():
     assert isinstance(PLANT, Plant)
     assert PLANT.human_capacity.shape == (4,) and np.all(PLANT.human_capacity > 0)
     assert "<mujoco" in PLANT.mjcf()
+
+
+@pytest.mark.slow
+def test_env_backends_agree_on_ntuh_arm():
+    """NTUHArmAAN-v0 on the analytic RK4 and on MuJoCo: same controller and patient
+    kernels, 5 s of the window-cleaning game, joint angles within 1e-4 rad."""
+    from rehab_envs.envs.assist_env import AssistEnv
+    out = {}
+    for be in ("analytic", "mujoco"):
+        env = AssistEnv(plant="ntuh_arm", controller="aan", task="chen_window", backend=be)
+        env.reset(seed=3)
+        xs = []
+        for _ in range(50):
+            env.step(np.zeros(env.action_space.shape, np.float32))
+            xs.append(env._s[:4].copy())
+        out[be] = np.array(xs)
+    assert np.abs(out["analytic"] - out["mujoco"]).max() < 1e-4
+    assert np.ptp(out["analytic"][:, :2], axis=0).min() > 0.05        # the arm moved
