@@ -67,20 +67,44 @@ def test_jacobian_and_its_derivative_by_finite_differences():
         Jfd = np.column_stack([(rrr.forward_kinematics(q + H * e, P)
                                 - rrr.forward_kinematics(q - H * e, P)) / (2 * H) for e in np.eye(3)])
         np.testing.assert_allclose(J, Jfd, atol=1e-8)
-        Jd = rrr._jacobians(q, qd, P)[7]
+        Jd = rrr.jacobian_and_rate(q, qd, P)[1]
         Jdfd = (rrr.jacobian(q + H * qd, P) - rrr.jacobian(q - H * qd, P)) / (2 * H)
         np.testing.assert_allclose(Jd, Jdfd, atol=1e-7)
 
 
-def test_mdot_minus_2c_is_skew_and_coriolis_is_lagrangian():
-    for q, qd in _random_states(5, 4):
+def test_closed_form_dynamics_match_the_general_serial_chain():
+    """The hot-path closed form equals the per-link (Newton–Euler) reference: M, C q̇, g,
+    the regressor with θ, and (for a model-error θ) still both linear in θ."""
+    rng = np.random.default_rng(11)
+    for q, qd in _random_states(5, 10):
         M, C, g = rrr.joint_dynamics(q, qd, P)
-        Md = (rrr.joint_dynamics(q + H * qd, qd, P)[0] - rrr.joint_dynamics(q - H * qd, qd, P)[0]) / (2 * H)
+        Mr, Cr, gr = rrr.joint_dynamics_ne(q, qd, P)
+        np.testing.assert_allclose(M, Mr, atol=1e-12)
+        np.testing.assert_allclose(C @ qd, Cr @ qd, atol=1e-12)
+        np.testing.assert_allclose(g, gr, atol=1e-12)
+        qr, qrr = rng.normal(size=3), rng.normal(size=3)
+        th = TH * rng.uniform(0.5, 1.5, TH.shape)
+        pe = PLANT.model_param_array(theta=th)
+        np.testing.assert_allclose(rrr.joint_regressor(q, qd, qr, qrr, pe) @ th,
+                                   rrr.joint_regressor_ne(q, qd, qr, qrr, pe) @ th
+                                   + (rrr.joint_dynamics(q, qd, pe)[1] - rrr.joint_dynamics_ne(q, qd, pe)[1]) @ qr,
+                                   atol=1e-10)
+        J, Jd = rrr.jacobian_and_rate(q, qd, P)
+        np.testing.assert_allclose(J, rrr._jacobians(q, qd, P)[6], atol=1e-12)
+        np.testing.assert_allclose(Jd, rrr._jacobians(q, qd, P)[7], atol=1e-12)
+
+
+@pytest.mark.parametrize("dyn", ["joint_dynamics", "joint_dynamics_ne"])
+def test_mdot_minus_2c_is_skew_and_coriolis_is_lagrangian(dyn):
+    jd = getattr(rrr, dyn)
+    for q, qd in _random_states(5, 4):
+        M, C, g = jd(q, qd, P)
+        Md = (jd(q + H * qd, qd, P)[0] - jd(q - H * qd, qd, P)[0]) / (2 * H)
         S = Md - 2 * C
         assert np.abs(S + S.T).max() < 1e-7
         # Lagrange: C q̇ = Ṁ q̇ − ∂(½ q̇ᵀ M q̇)/∂q
-        dT = np.array([(qd @ rrr.joint_dynamics(q + H * e, qd, P)[0] @ qd
-                        - qd @ rrr.joint_dynamics(q - H * e, qd, P)[0] @ qd) / (4 * H) for e in np.eye(3)])
+        dT = np.array([(qd @ jd(q + H * e, qd, P)[0] @ qd
+                        - qd @ jd(q - H * e, qd, P)[0] @ qd) / (4 * H) for e in np.eye(3)])
         np.testing.assert_allclose(C @ qd, Md @ qd - dT, atol=1e-7)
         # gravity = ∂U/∂q with U = Σ m g y_COM (y up)
         def U(qq):

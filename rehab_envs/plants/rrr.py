@@ -45,7 +45,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import PlantKernels
-from rehab_envs.core.linalg import inv, mm, mtm, mtv, mv
+from rehab_envs.core.linalg import mm, mtm, mtv, mv
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ def _cross(a, b):
 
 @njit(cache=True)
 def frames(q, p):
-    """Joint points P[i], joint axes Z[i], link directions E[i] (rows, world frame), and x."""
+    """Reference geometry: joint points P[i], joint axes Z[i], link directions E[i] (rows, world frame), and x."""
     c1, s1 = np.cos(q[0]), np.sin(q[0])
     P = np.zeros((3, 3))
     Z = np.zeros((3, 3))
@@ -155,14 +155,8 @@ def frames(q, p):
 
 
 @njit(cache=True)
-def forward_kinematics(q, p):
-    """End-effector position x(q) in metres."""
-    return frames(q, p)[3]
-
-
-@njit(cache=True)
 def _jacobians(q, qd, p):
-    """Per-link Jacobians and their time derivatives (columns = joints).
+    """Reference (general serial chain, slow): per-link Jacobians and their time derivatives (columns = joints).
 
     Jo[i]: velocity of link i's origin (joint i), Je[i]: d(e_i)/dt = ω_i × e_i,
     Jw[i]: angular velocity; Jod, Jed, Jwd their time derivatives; J, Jd the end effector's;
@@ -210,10 +204,6 @@ def _jacobians(q, qd, p):
     return Jo, Je, Jw, Jod, Jed, Jwd, J, Jd, W, x, xv
 
 
-@njit(cache=True)
-def jacobian(q, p):
-    """ẋ = J(q) q̇."""
-    return _jacobians(q, np.zeros(3), p)[6]
 
 
 @njit(cache=True)
@@ -225,11 +215,11 @@ def _skewmul(w, A):
     return out
 
 
-# ---- joint-space dynamics ---------------------------------------------------------------
+# ---- reference joint-space dynamics (general serial chain; tests cross-check) ----------
 
 @njit(cache=True)
-def joint_dynamics(q, qd, p):
-    """(M, C, g) of ``M q̈ + C q̇ + g = τ + Jᵀ f_h`` with θ read from ``p``."""
+def joint_dynamics_ne(q, qd, p):
+    """(M, C, g) from per-link Jacobians with the Newton–Euler C (reference for the tests)."""
     Jo, Je, Jw, Jod, Jed, Jwd, J, Jd, W, x, xv = _jacobians(q, qd, p)
     M = np.zeros((3, 3))
     C = np.zeros((3, 3))
@@ -249,8 +239,8 @@ def joint_dynamics(q, qd, p):
 
 
 @njit(cache=True)
-def joint_regressor(q, qd, qr_d, qr_dd, p):
-    """Y_d (3×12) with ``Y_d θ = M q̈_r + C(q, q̇) q̇_r + g`` (C = ½Ṁ + S, paper's eq 9 text)."""
+def joint_regressor_ne(q, qd, qr_d, qr_dd, p):
+    """Y_d of :func:`joint_dynamics_ne` (reference for the tests)."""
     Jo, Je, Jw, Jod, Jed, Jwd, J, Jd, W, x, xv = _jacobians(q, qd, p)
     Y = np.zeros((3, N_THETA))
     grav = p[_P_G]
@@ -270,6 +260,170 @@ def joint_regressor(q, qd, qr_d, qr_dd, p):
     return Y
 
 
+# ---- closed-form kinematics and dynamics (the hot path) --------------------------------
+# With joint 1 vertical and joints 2, 3 parallel and horizontal, the arm is a planar 2-link
+# arm (q2, q3) turning about y. With ρ = l2 c2 + l3 c23 and θ_i = (m_i, h_i = m_i l_ci,
+# k_i = m_i l_ci², I_i) the kinetic energy is
+#   T = ½ M11 q̇1² + ½ [q̇2 q̇3] M_planar [q̇2 q̇3]ᵀ,
+#   M11 = I1 + I2 + I3 + k2 c2² + m3 l2² c2² + 2 l2 h3 c2 c23 + k3 c23²,
+#   M22 = I2 + I3 + k2 + m3 l2² + k3 + 2 l2 h3 c3,  M23 = I3 + k3 + l2 h3 c3,  M33 = I3 + k3,
+# (M12 = M13 = 0), C is the Christoffel form (Ṁ − 2C skew) and, y up,
+#   g = g_acc [0, h2 c2 + m3 l2 c2 + h3 c23, h3 c23].
+# Link 1's m, h, k do no work (its COM is on the joint-1 axis): their regressor columns are 0.
+
+@njit(cache=True)
+def forward_kinematics(q, p):
+    """End-effector position x(q) in metres (closed form of the module doc)."""
+    l1, l2, l3 = p[_P_LEN_], p[_P_LEN_ + 1], p[_P_LEN_ + 2]
+    rho = l2 * np.cos(q[1]) + l3 * np.cos(q[1] + q[2])
+    x = np.empty(3)
+    x[0] = rho * np.cos(q[0])
+    x[1] = l1 + l2 * np.sin(q[1]) + l3 * np.sin(q[1] + q[2])
+    x[2] = -rho * np.sin(q[0])
+    return x
+
+
+@njit(cache=True)
+def jacobian_and_rate(q, qd, p):
+    """(J, J̇) with ẋ = J q̇."""
+    l2, l3 = p[_P_LEN_ + 1], p[_P_LEN_ + 2]
+    c1, s1 = np.cos(q[0]), np.sin(q[0])
+    c2, s2 = np.cos(q[1]), np.sin(q[1])
+    c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])
+    w23 = qd[1] + qd[2]
+    rho = l2 * c2 + l3 * c23
+    r2 = -l2 * s2 - l3 * s23
+    r3 = -l3 * s23
+    y3 = l3 * c23
+    rhod = r2 * qd[1] + r3 * qd[2]
+    r2d = -l2 * c2 * qd[1] - l3 * c23 * w23
+    r3d = -l3 * c23 * w23
+    y3d = -l3 * s23 * w23
+    J = np.empty((3, 3))
+    Jd = np.empty((3, 3))
+    J[0, 0] = -rho * s1
+    J[0, 1] = c1 * r2
+    J[0, 2] = c1 * r3
+    J[1, 0] = 0.0
+    J[1, 1] = rho
+    J[1, 2] = y3
+    J[2, 0] = -rho * c1
+    J[2, 1] = -s1 * r2
+    J[2, 2] = -s1 * r3
+    Jd[0, 0] = -rhod * s1 - rho * c1 * qd[0]
+    Jd[0, 1] = -s1 * qd[0] * r2 + c1 * r2d
+    Jd[0, 2] = -s1 * qd[0] * r3 + c1 * r3d
+    Jd[1, 0] = 0.0
+    Jd[1, 1] = rhod
+    Jd[1, 2] = y3d
+    Jd[2, 0] = -rhod * c1 + rho * s1 * qd[0]
+    Jd[2, 1] = -c1 * qd[0] * r2 - s1 * r2d
+    Jd[2, 2] = -c1 * qd[0] * r3 - s1 * r3d
+    return J, Jd
+
+
+@njit(cache=True)
+def jacobian(q, p):
+    """ẋ = J(q) q̇."""
+    return jacobian_and_rate(q, np.zeros(3), p)[0]
+
+
+@njit(cache=True)
+def _inv3(A):
+    """Inverse of a 3×3 matrix by cofactors (inf/NaN if singular)."""
+    out = np.empty((3, 3))
+    out[0, 0] = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    out[0, 1] = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
+    out[0, 2] = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
+    out[1, 0] = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    out[1, 1] = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+    out[1, 2] = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
+    out[2, 0] = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    out[2, 1] = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
+    out[2, 2] = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    det = A[0, 0] * out[0, 0] + A[0, 1] * out[1, 0] + A[0, 2] * out[2, 0]
+    return out / det
+
+
+@njit(cache=True)
+def _mcg(q, qd, th, p):
+    """Scalars of M, C (Christoffel) and g for parameters ``th`` (12 values)."""
+    l2 = p[_P_LEN_ + 1]
+    grav = p[_P_G]
+    I1 = th[3]
+    h2, k2, I2 = th[5], th[6], th[7]
+    m3, h3, k3, I3 = th[8], th[9], th[10], th[11]
+    c2, s2 = np.cos(q[1]), np.sin(q[1])
+    c3, s3 = np.cos(q[2]), np.sin(q[2])
+    c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])
+    b = l2 * h3
+    kk = k2 + m3 * l2 * l2
+    M11 = I1 + I2 + I3 + kk * c2 * c2 + 2.0 * b * c2 * c23 + k3 * c23 * c23
+    M22 = I2 + I3 + kk + k3 + 2.0 * b * c3
+    M23 = I3 + k3 + b * c3
+    M33 = I3 + k3
+    # ∂M11/∂q2, ∂M11/∂q3
+    f2 = -2.0 * kk * c2 * s2 - 2.0 * b * (s2 * c23 + c2 * s23) - 2.0 * k3 * c23 * s23
+    f3 = -2.0 * b * c2 * s23 - 2.0 * k3 * c23 * s23
+    g2 = grav * (h2 * c2 + m3 * l2 * c2 + h3 * c23)
+    g3 = grav * h3 * c23
+    return M11, M22, M23, M33, f2, f3, b * s3, g2, g3
+
+
+@njit(cache=True)
+def _dyn(q, qd, vr, ar, th, p):
+    """M(q) ar + C(q, q̇) vr + g(q) for parameters ``th`` (linear in th)."""
+    M11, M22, M23, M33, f2, f3, bs3, g2, g3 = _mcg(q, qd, th, p)
+    out = np.empty(3)
+    # C = [[½(f2 q̇2 + f3 q̇3), ½ f2 q̇1, ½ f3 q̇1], [−½ f2 q̇1, −b s3 q̇3, −b s3 (q̇2 + q̇3)],
+    #      [−½ f3 q̇1, b s3 q̇2, 0]]
+    out[0] = (M11 * ar[0] + 0.5 * (f2 * qd[1] + f3 * qd[2]) * vr[0]
+              + 0.5 * qd[0] * (f2 * vr[1] + f3 * vr[2]))
+    out[1] = (M22 * ar[1] + M23 * ar[2] - 0.5 * f2 * qd[0] * vr[0]
+              - bs3 * qd[2] * vr[1] - bs3 * (qd[1] + qd[2]) * vr[2] + g2)
+    out[2] = M23 * ar[1] + M33 * ar[2] - 0.5 * f3 * qd[0] * vr[0] + bs3 * qd[1] * vr[1] + g3
+    return out
+
+
+@njit(cache=True)
+def joint_dynamics(q, qd, p):
+    """(M, C, g) of ``M q̈ + C q̇ + g = τ + Jᵀ f_h`` (closed form, θ read from ``p``)."""
+    th = p[_P_TH:_P_TH + N_THETA]
+    M11, M22, M23, M33, f2, f3, bs3, g2, g3 = _mcg(q, qd, th, p)
+    M = np.zeros((3, 3))
+    M[0, 0] = M11
+    M[1, 1] = M22
+    M[1, 2] = M23
+    M[2, 1] = M23
+    M[2, 2] = M33
+    C = np.zeros((3, 3))
+    C[0, 0] = 0.5 * (f2 * qd[1] + f3 * qd[2])
+    C[0, 1] = 0.5 * f2 * qd[0]
+    C[0, 2] = 0.5 * f3 * qd[0]
+    C[1, 0] = -0.5 * f2 * qd[0]
+    C[1, 1] = -bs3 * qd[2]
+    C[1, 2] = -bs3 * (qd[1] + qd[2])
+    C[2, 0] = -0.5 * f3 * qd[0]
+    C[2, 1] = bs3 * qd[1]
+    g = np.zeros(3)
+    g[1] = g2
+    g[2] = g3
+    return M, C, g
+
+
+@njit(cache=True)
+def joint_regressor(q, qd, qr_d, qr_dd, p):
+    """Y_d (3×12) with ``Y_d θ = M q̈_r + (½Ṁ + S) q̇_r + g`` (eq 9's regressor): column j is
+    the dynamics evaluated with θ = e_j, since they are linear in θ."""
+    Y = np.zeros((3, N_THETA))
+    e = np.zeros(N_THETA)
+    for j in (3, 5, 6, 7, 8, 9, 10, 11):   # columns 0, 1, 2, 4 (m1, h1, k1, m2) are zero
+        e[j] = 1.0
+        Y[:, j] = _dyn(q, qd, qr_d, qr_dd, e, p)
+        e[j] = 0.0
+    return Y
+
+
 # ---- the kernel ABI ---------------------------------------------------------------------
 
 @njit(cache=True)
@@ -285,12 +439,11 @@ def task_model(s, p):
     q = s[:3]
     qd = s[3:6]
     M, C, g = joint_dynamics(q, qd, p)
-    Jo, Je, Jw, Jod, Jed, Jwd, J, Jd, W, x, xv = _jacobians(q, qd, p)
-    Ji = inv(J)
+    J, Jd = jacobian_and_rate(q, qd, p)
+    Ji = _inv3(J)
     D = mtm(Ji, mm(M, Ji))
     Cx = mtm(Ji, mm(C - mm(M, mm(Ji, Jd)), Ji))
-    G = mtv(Ji, g)
-    return x, xv, D, Cx, G
+    return forward_kinematics(q, p), mv(J, qd), D, Cx, mtv(Ji, g)
 
 
 model = task_model
@@ -301,9 +454,8 @@ def regressor(s, v, a, p):
     """Task-space Y (3×12) with ``Y θ = D̂ a + Ĉ(s) v + Ĝ`` (= J⁻ᵀ Y_d(q, q̇, J⁻¹v, J⁻¹(a − J̇J⁻¹v)))."""
     q = s[:3]
     qd = s[3:6]
-    J = jacobian(q, p)
-    Jd = _jacobians(q, qd, p)[7]
-    Ji = inv(J)
+    J, Jd = jacobian_and_rate(q, qd, p)
+    Ji = _inv3(J)
     qv = mv(Ji, v)
     qa = mv(Ji, a - mv(Jd, qv))
     return mtm(Ji, joint_regressor(q, qd, qv, qa, p))
@@ -315,23 +467,34 @@ def actuate(s, F_cmd, p):
     J = jacobian(s[:3], p)
     tau = mtv(J, F_cmd)
     lim = p[_P_TLIM]
+    sat = False
     for i in range(3):
-        tau[i] = min(max(tau[i], -lim), lim)
-    return tau, mtv(inv(J), tau)
+        if tau[i] > lim or tau[i] < -lim:
+            sat = True
+            tau[i] = min(max(tau[i], -lim), lim)
+    if not sat:
+        return tau, F_cmd.copy()
+    return tau, mtv(_inv3(J), tau)
 
 
 @njit(cache=True)
 def deriv(s, u, f_h, p):
-    """ṡ for s = [q, q̇]: q̈ = M⁻¹(τ + Jᵀ f_h − C q̇ − g)."""
+    """ṡ for s = [q, q̇]: q̈ = M⁻¹(τ + Jᵀ f_h − C q̇ − g) (M is block diagonal: 1 + 2×2)."""
     q = s[:3]
     qd = s[3:6]
-    M, C, g = joint_dynamics(q, qd, p)
     J = jacobian(q, p)
-    rhs = u + mtv(J, f_h) - mv(C, qd) - g
-    qdd = mv(inv(M), rhs)
+    zero = np.zeros(3)
+    h = _dyn(q, qd, qd, zero, p[_P_TH:_P_TH + N_THETA], p)      # C q̇ + g
+    M11, M22, M23, M33, _, _, _, _, _ = _mcg(q, qd, p[_P_TH:_P_TH + N_THETA], p)
+    r0 = u[0] + J[0, 0] * f_h[0] + J[2, 0] * f_h[2] - h[0]
+    r1 = u[1] + J[0, 1] * f_h[0] + J[1, 1] * f_h[1] + J[2, 1] * f_h[2] - h[1]
+    r2 = u[2] + J[0, 2] * f_h[0] + J[1, 2] * f_h[1] + J[2, 2] * f_h[2] - h[2]
+    det = M22 * M33 - M23 * M23
     out = np.empty(6)
     out[:3] = qd
-    out[3:] = qdd
+    out[3] = r0 / M11
+    out[4] = (M33 * r1 - M23 * r2) / det
+    out[5] = (M22 * r2 - M23 * r1) / det
     return out
 
 
