@@ -461,6 +461,10 @@ def verdict(verdict_rows: dict, names: dict, same: bool = False) -> str:
         else:
             out.append(f"The learned policy is not distinguishable at 95 % from {who} "
                        f"(Δ = {dm:.4g} ± {dh:.2g}, win rate {wr:.2f}){why}.")
+        if np.isfinite(dm) and dm != 0 and (wr - 0.5) * dm < 0:
+            out.append(f"Mean and win rate disagree against the {names[lb]}: "
+                       f"{'it wins on most patients but loses more on a few' if wr > 0.5 else 'it loses on most patients while the baseline does much worse on a few'} "
+                       f"- look at the per-patient rows in results.csv.")
     if same:
         out.append("(The best constant found on training patients is the paper's own setting.)")
     out.append("Return is the training objective (the env's weighted reward terms); whether "

@@ -425,3 +425,16 @@ def test_cli_reproduce_writes_the_table(tmp_path):
     assert len(lines) > 1 and all(ln.startswith("peng,") for ln in lines[1:])
     assert r.stdout.splitlines()[0].startswith("paper | quantity")
     assert len([ln for ln in r.stdout.splitlines() if ln.startswith("peng ")]) == len(lines) - 1
+
+
+def test_verdict_follows_the_intervals():
+    names = {"paper": "paper gain=1", "best_const": "best constant gain=0.3 (search)"}
+    t = {"reward_tracking": 0.5, "reward_assistance": -0.1}
+    v = evaluate.verdict({"paper": (0.9, 1.0, 0.5, t), "best_const": (0.5, 0.1, 0.5, t)}, names)
+    assert "higher return than the paper gain=1" in v and "significant at 95 %" in v
+    assert "not distinguishable at 95 % from the best constant" in v
+    assert "largest part: reward_tracking" in v
+    v = evaluate.verdict({"best_const": (0.2, -1.0, 0.5, t)}, names)
+    assert "LOWER return than the best constant" in v and "disagree" not in v
+    v = evaluate.verdict({"best_const": (0.1, 0.3, 0.2, t)}, names)
+    assert "Mean and win rate disagree" in v and "loses on most patients" in v
