@@ -16,6 +16,15 @@ The run directory (default ``runs/<env>-<algo>-<seed>-<timestamp>``) holds
   the validation patients; ``evaluations.csv``: the validation history;
 - ``final_model.zip`` + ``final_vecnormalize.pkl`` + ``train_summary.json`` at the end.
 
+Environments: ``train.n_envs`` copies in one ``DummyVecEnv`` (the env's 1 kHz loop is
+numba-compiled, so subprocess workers would cost more in IPC than they save; see
+:mod:`agents.factory`), wrapped in ``VecNormalize`` (observations, and rewards for training
+only); its statistics are saved beside every model and ``evaluate.py`` refuses a model
+without them. Patients of the training envs come from the training cohort, the periodic
+evaluation uses the validation cohort (``rehab_envs.patients.cohorts``). PPO trains whole
+rollouts (``n_steps * n_envs``), so the final count can exceed ``--timesteps`` by up to one
+rollout.
+
 Every file is written whole or not at all. ``--resume DIR`` continues an interrupted run
 (Ctrl-C saves a checkpoint first) from its newest checkpoint with the right timestep count,
 the saved VecNormalize statistics and, for off-policy algorithms, the replay buffer.
