@@ -57,6 +57,22 @@ bounded: ‖(I − A)⁻¹ − I‖ ≤ 1/(2ε). V̇ = −W + s_xᵀ(C_x + f_h) 
 (the whole band when x_i is far, as the paper assumes) and up to that relative error
 elsewhere. ``h_t = 0`` selects the hard-switch variant: w jumps from 1 to 0 at a_r,
 A ≡ 0 and no inverse is needed (x_d, hence V, jumps at the switch).
+
+Inside the band ``u ∇wᵀ`` is large (‖∇w‖ ~ 1/(a_r h_t): ~250 /m for the paper's
+simulation, ‖u‖ ≈ 0.87 m), so even the exact derivative terms of ẍ_r kick the arm with
+kN-level feed-forward as the path sweeps it through the 1 cm band in ~50 ms, and the
+paper's claim that k_p(δx) = 0 there fails whenever Δx points toward x_i (δx = Δx +
+(1 − w)u shrinks through the R-DR radii). Two further saturations, active only for
+0 < w < 1 (so the main regions are untouched and the references stay continuous at a_r
+and a_t): ‖ẋ_r‖ ≤ ``band_speed_cap`` (1 m/s) and ‖ẍ_r‖ ≤ ``band_accel_cap`` (10 m/s²),
+*ours*; and ‖A‖ in −(I − A)ᵀk_pδx is capped at 1/(2ε) like the inverse.
+``tests/test_region.py::test_no_blow_up_in_the_transitional_band`` runs the paper's start
+through the band (det(I − A) reaches −260) with bounded force and speed.
+
+Sampled-data limit (not in the paper, whose simulation is continuous-time): the reference
+ẋ_r = ẋ_des − α k_p δx is a first-order loop of rate α k_p, so a controller at period dt
+needs α·max k_p·dt < 2 (max k_p = 4k_1/27 at a_i). The paper's simulation gains give
+0.5·7407·dt: unstable at 1 kHz (3.7), fine at 10 kHz (0.37).
 """
 from __future__ import annotations
 
@@ -428,6 +444,10 @@ class RegionController:
     [0, 0.1] m: 0 is the paper's robot-assisting stage, 0.05 m its simulation/Test II), and
     with ``adjust_width=True`` also ``a`` ∈ [a/4, 4a] of the preset (a ×4 halves the R-DR
     width a_r − a_h for a_h = 0). a_r is recomputed from (k1, a, a_h, p) at every step.
+
+    *Ours* (module doc): ``modifier_damping`` ε of the saturated (I − A)⁻¹, and the
+    transitional-band caps ``band_speed_cap`` [coord unit/s], ``band_accel_cap``
+    [coord unit/s²]; ``interaction=False`` drops the interaction controller (C_x = 0).
     """
 
     name = "region"

@@ -22,9 +22,11 @@ of the printed point (the next best misses by 0.043 m); it maps q0 = [2.3, 2.7, 
 4 digits) and ‖x0 − x_des(0)‖ = 0.33658 m (printed 0.3366). Gravity therefore acts along −y (g = 9.81 m/s²,
 *ours*: the paper gives no value).
 
-Dynamics (eq 1 of the paper): ``M q̈ + C(q, q̇) q̇ + g(q) = τ + Jᵀ f_h`` with the
-Newton–Euler form of C (per link ``m J_cᵀ J̇_c + I (J_ωᵀ J̇_ω + J_ωᵀ [ω]× J_ω)``), for which
-``Ṁ − 2C`` is skew-symmetric, i.e. ``C = ½Ṁ + S`` with S skew as the paper writes it. The
+Dynamics (eq 1 of the paper): ``M q̈ + C(q, q̇) q̇ + g(q) = τ + Jᵀ f_h`` in closed form
+(joint 1 vertical, joints 2-3 parallel: M is block diagonal, see the comment above
+:func:`forward_kinematics`) with the Christoffel C, for which ``Ṁ − 2C`` is skew-symmetric,
+i.e. ``C = ½Ṁ + S`` with S skew as the paper writes it. A general per-link serial-chain
+version (Newton–Euler C, ``joint_dynamics_ne``) is kept as the tests' reference. The
 dynamics are linear in 4 parameters per link, θ_i = [m_i, m_i l_ci, m_i l_ci², I_i]
 (θ ∈ ℝ¹²; the paper's adaptive simulation uses L = 0_{4×4}, i.e. some 4-parameter lumping it
 does not give; with L = 0 the choice does not matter). The kernels read θ from the

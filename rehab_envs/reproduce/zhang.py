@@ -214,7 +214,8 @@ def run(out_dir: Path) -> list[Row]:
             lm = line_metrics(res, a_h)
             why = ("simulated five-bar + arm without friction, delay or a subject (f_h = 0); the "
                    "paper's planar robot had 0.05 s control delay and high friction and in "
-                   f"Test II a sideways push. Start offset {offset} m is ours.")
+                   f"Test II a sideways push. Start offset {offset} m is ours. Any agreement "
+                   "is therefore coincidental, not a reproduction of the hardware result.")
             rows += [Row(PAPER, f"line {test} (a_h={a_h} m): RMS e_r", pe_r, lm["rms_e_r"], "m",
                          rel_tol=0.2, note=why),
                      Row(PAPER, f"line {test} (a_h={a_h} m): RMS e_v", pe_v, lm["rms_e_v"], "m/s",
