@@ -15,7 +15,7 @@ env:
 
 train:
   algo: ppo
-  timesteps: 60000
+  timesteps: 100000
   seed: 0
   n_envs: 4
   torch_threads: 1

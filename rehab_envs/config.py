@@ -64,7 +64,7 @@ class TrainConfig:
 
     algo: str = _f("ppo", choices=("ppo", "sac", "td3"))
     """Algorithm; its hyperparameters are the section of the same name."""
-    timesteps: int = _f(60_000, ge=1)
+    timesteps: int = _f(100_000, ge=1)
     """Total environment steps (policy actions) of the run, summed over the envs."""
     seed: int = _f(0, ge=0, lt=2**31)
     """Seed of the algorithm, the envs' generators and the training-patient draw."""
