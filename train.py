@@ -132,8 +132,7 @@ def train(cfg, run_dir: Path, resume_from=None) -> int:
 
     from agents.callbacks import (AtomicCheckpointCallback, InfoLoggerCallback,
                                   MetricsEvalCallback, save_model_set)
-    from agents.factory import (load_model, make_model, make_vec_env, patient_seeds,
-                                wrap_normalize)
+    from agents.factory import load_model, make_model, make_vec_env, wrap_normalize
     from stable_baselines3.common.callbacks import CallbackList
 
     torch.set_num_threads(cfg.train.torch_threads)
