@@ -134,7 +134,8 @@ class EpisodeAccumulator:
         k = max(n, 1)
         return {"rms_error": float(np.sqrt(st[_SQE] / k)), "over_tolerance": st[_OVER] / k,
                 "patient_power": st[_PH] / k, "patient_pos_power": st[_PHP] / k,
-                "robot_power": st[_PR] / k, "robot_force": st[_SUMFR] / k}
+                "robot_power": st[_PR] / k, "robot_pos_power": st[_PRP] / k,
+                "robot_force": st[_SUMFR] / k}
 
     def summary(self, assist_names: tuple[str, ...]) -> dict[str, float]:
         n = max(self.n, 1)

@@ -21,9 +21,10 @@ Observation (float32; ``env.unwrapped.observation_fields()`` gives name, size, u
 Reward (named terms, weights in ``reward_weights``; their weighted sum is the reward)
     ``tracking``   −mean(max(‖e‖ − tol, 0)) / tol over the period (assist-as-needed band);
     ``assistance`` −mean robot force ‖F_eff‖ / ‖patient capacity‖ (less help is better);
-    ``patient``    +mean positive *voluntary* patient power / (capacity · v_ref) (reward own
-                   effort; tremor and spastic reflexes are not effort — a patient model
-                   that reports ``voluntary_power_w`` is rewarded for that, else f_hᵀẋ);
+    ``patient``    +the patient's share of the period's positive mechanical work,
+                   P_patient / (P_patient + P_robot + 1 mW) ∈ [0, 1] (reward own effort;
+                   tremor and spastic reflexes are not effort — a patient model that
+                   reports ``voluntary_power_w`` is credited with that, else with f_hᵀẋ);
     ``safety``     −number of safety events in the period.
 
 Episode
@@ -48,6 +49,7 @@ from rehab_envs.patients import make_patient
 
 BACKENDS = ("analytic", "mujoco")
 OBS_LIMIT = 1e4
+POWER_FLOOR_W = 1e-3   # keeps the patient's work share defined when nothing moves
 
 
 @dataclass(frozen=True)
@@ -160,7 +162,6 @@ class AssistEnv(gym.Env):
         # tremor and spastic reflex) is rewarded for that, otherwise for f_hᵀẋ
         names = tuple(self.patient.diag_names)
         self._vol_col = names.index("voluntary_power_w") if "voluntary_power_w" in names else None
-        self._v_ref = getattr(self.task, "speed_ref", None) or self._path_speed()
 
         self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), dtype=np.float32)
         n_obs = sum(size for _, size, _ in self.observation_fields())
@@ -184,12 +185,6 @@ class AssistEnv(gym.Env):
                 ("phase_sin_cos", 2, "1"), ("progress", 1, "1"),
                 ("last_rms_error", 1, u), ("last_patient_power", 1, "W"),
                 ("last_robot_power", 1, "W")]
-
-    def _path_speed(self) -> float:
-        ts = np.linspace(0.0, self.task.duration_s, 200)
-        m = self.plant.dim
-        v = [np.linalg.norm(self.task.desired(t, self._task_p)[m:2 * m]) for t in ts]
-        return max(float(np.mean(v)), 1e-3)
 
     def action_to_physical(self, action) -> np.ndarray:
         a = np.asarray(action, dtype=float).reshape(-1)
@@ -345,7 +340,8 @@ class AssistEnv(gym.Env):
         tol = self.error_tolerance
         return {"tracking": -min(stats["over_tolerance"] / tol, 10.0),
                 "assistance": -min(stats["robot_force"] / self._cap, 10.0),
-                "patient": min(stats["patient_pos_power"] / (self._cap * self._v_ref), 10.0),
+                "patient": stats["patient_pos_power"] / (
+                    stats["patient_pos_power"] + stats["robot_pos_power"] + POWER_FLOOR_W),
                 "safety": -float(safety)}
 
     def _obs(self) -> np.ndarray:
