@@ -175,3 +175,10 @@ def test_registered_ids_cover_the_registry():
     for k in registry.ENVS:
         assert f"rehab_envs/{k}" in gym.registry
     assert rehab_envs.__version__
+
+
+def test_a_plant_with_its_own_step_must_match_the_env_step():
+    with pytest.raises(ValueError, match="plant_kwargs"):
+        gym.make("rehab_envs/UHPCT-v0", dt_s=0.0005)
+    env = gym.make("rehab_envs/UHPCT-v0", dt_s=0.0005, plant_kwargs={"dt_s": 0.0005})
+    assert env.unwrapped.n_substeps == 200

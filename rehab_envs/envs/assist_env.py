@@ -123,6 +123,11 @@ class AssistEnv(gym.Env):
         self.controller = _build(registry.CONTROLLERS, controller, "controller", controller_kwargs)
         self.task = _build(registry.TASKS, task, "task", task_kwargs)
         self.patient = make_patient(patient)
+        plant_dt = getattr(getattr(self.plant, "params", None), "dt_s", None)
+        if plant_dt is not None and abs(plant_dt - dt_s) > 1e-12:
+            raise ValueError(f"plant {self.plant.name!r} integrates its actuators with "
+                             f"dt_s = {plant_dt} s but the env steps with dt_s = {dt_s} s; "
+                             f"pass plant_kwargs={{'dt_s': {dt_s}}}")
         if self.task.dim != self.plant.dim:
             raise ValueError(f"task {self.task.name!r} has dimension {self.task.dim}, plant "
                              f"{self.plant.name!r} has {self.plant.dim}")
