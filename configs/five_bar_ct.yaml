@@ -5,7 +5,7 @@
 # in a few minutes on a 2-core laptop CPU.
 env:
   id: FiveBarCT-v0
-  patient: moderate        # patient population sampled per episode
+  patient: mixed           # patient population sampled per episode (all impairments, healthy to severe)
   task: null               # the env's default task (Peng's circle)
   backend: analytic        # numba RK4 model; "mujoco" for the MuJoCo backend
   action_period_s: 0.1
