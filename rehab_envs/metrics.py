@@ -161,4 +161,4 @@ class EpisodeAccumulator:
         if self.assist_sum is not None:
             for name, v in zip(assist_names, self.assist_sum / n):
                 out[f"mean_{name}"] = float(v)
-        return out
+        return {k: float(v) for k, v in out.items()}

@@ -282,11 +282,13 @@ class AssistEnv(gym.Env):
         terminated = bool(blown or outside)
         truncated = bool(not terminated and self._t >= self.task.duration_s - 1e-9)
         des = self.task.desired(self._t, self._task_p)
-        info = {"reward_terms": {k: getattr(self.weights, k) * v for k, v in terms.items()},
-                "metrics": {"x": x.tolist(), "x_des": des[:self.plant.dim].tolist(),
-                            "assist": self._assist.tolist(), "assist_level": level,
+        # plain floats and small arrays: vector envs deep-copy every info dict
+        info = {"reward_terms": {k: float(getattr(self.weights, k) * v) for k, v in terms.items()},
+                "metrics": {"x": x, "x_des": des[:self.plant.dim].copy(),
+                            "assist": self._assist.copy(), "assist_level": level,
                             f"error_{self._acc.u}": float(np.linalg.norm(des[:self.plant.dim] - x)),
-                            "t_s": self._t, "safety_events": safety, **stats}}
+                            "t_s": self._t, "safety_events": safety,
+                            **{k: float(v) for k, v in stats.items()}}}
         if terminated or truncated:
             self._done = True
             em = self._acc.summary(tuple(self.controller.assist_names))
