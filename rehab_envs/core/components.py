@@ -13,6 +13,26 @@ from typing import Any, Callable, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 
+def resolve_params(owner: str, params_cls, params, overrides: dict):
+    """``params`` as given, or ``params_cls(**overrides)``; a clear error for anything else.
+
+    Every plant (and controller) takes either a complete frozen parameter object or
+    keyword overrides of its fields, never both.
+    """
+    if params is not None and overrides:
+        raise ValueError(f"{owner}: pass either params= or field overrides, not both")
+    if params is not None:
+        if not isinstance(params, params_cls):
+            raise ValueError(f"{owner}: params must be a {params_cls.__name__}, "
+                             f"got {type(params).__name__}")
+        return params
+    try:
+        return params_cls(**overrides)
+    except TypeError as exc:
+        allowed = sorted(params_cls.__dataclass_fields__)
+        raise ValueError(f"{owner}: {exc}; allowed fields: {allowed}") from None
+
+
 class PlantKernels(NamedTuple):
     """The plant's njit functions (see :mod:`rehab_envs.core.kernel` for signatures)."""
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.components import PlantKernels
+from rehab_envs.core.components import PlantKernels, resolve_params
 
 
 @dataclass(frozen=True)
@@ -459,13 +459,7 @@ class FiveBar:
                            deriv=deriv, measure=measure)
 
     def __init__(self, params: FiveBarParams | None = None, **overrides):
-        if params is not None and overrides:
-            raise ValueError("FiveBar: pass either params= or field overrides, not both")
-        try:
-            self.params = params or FiveBarParams(**overrides)
-        except TypeError as exc:
-            allowed = sorted(FiveBarParams.__dataclass_fields__)
-            raise ValueError(f"FiveBar: {exc}; allowed fields: {allowed}") from None
+        self.params = resolve_params("FiveBar", FiveBarParams, params, overrides)
         self.human_capacity = np.full(2, self.params.hand_capacity_n)
         self._p = param_array(self.params)
 

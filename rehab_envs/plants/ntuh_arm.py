@@ -84,7 +84,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.components import PlantKernels
+from rehab_envs.core.components import PlantKernels, resolve_params
 from rehab_envs.core.linalg import solve
 
 DEG = np.pi / 180.0
@@ -829,13 +829,7 @@ class NTUHArm:
                            deriv=deriv, measure=measure)
 
     def __init__(self, params: NTUHArmParams | None = None, **overrides):
-        if params is not None and overrides:
-            raise ValueError("NTUHArm: pass either params= or field overrides, not both")
-        try:
-            self.params = params or NTUHArmParams(**overrides)
-        except TypeError as exc:
-            allowed = sorted(NTUHArmParams.__dataclass_fields__)
-            raise ValueError(f"NTUHArm: {exc}; allowed fields: {allowed}") from None
+        self.params = resolve_params("NTUHArm", NTUHArmParams, params, overrides)
         # Healthy peak isometric torques, N·m (*ours*, rounded; the seed gives none): of the
         # order reported for adult men, e.g. shoulder ≈ 40-70 N·m (flexion, horizontal
         # adduction), rotation ≈ 30-40 N·m, elbow flexion ≈ 60-70 N·m.

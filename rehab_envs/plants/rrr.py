@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.components import PlantKernels
+from rehab_envs.core.components import PlantKernels, resolve_params
 from rehab_envs.core.linalg import mm, mtm, mtv, mv
 
 
@@ -557,12 +557,7 @@ class RRR:
     paper_q0_rad = (2.3, 2.7, 1.2)   # seed 003 §V-A
 
     def __init__(self, params: RRRParams | None = None, **overrides):
-        if params is not None and overrides:
-            raise ValueError("RRR: pass either params= or field overrides, not both")
-        try:
-            self.params = params or RRRParams(**overrides)
-        except TypeError as exc:
-            raise ValueError(f"RRR: {exc}; allowed fields: {sorted(RRRParams.__dataclass_fields__)}") from None
+        self.params = resolve_params("RRR", RRRParams, params, overrides)
         self.human_capacity = np.full(3, self.params.hand_capacity_n)
         self._p = param_array(self.params)
 

@@ -118,7 +118,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.components import PlantKernels
+from rehab_envs.core.components import PlantKernels, resolve_params
 
 # Safety limits stated in §5 (test 3): contact force within ±60 N, contact-point impedance
 # below 400 N/m (400 N/m × 150 mm = 60 N). The env reports violations as safety events.
@@ -1051,13 +1051,7 @@ class UHP:
                            deriv=deriv, measure=measure)
 
     def __init__(self, params: UHPParams | None = None, **overrides):
-        if params is not None and overrides:
-            raise ValueError("UHP: pass either params= or field overrides, not both")
-        try:
-            self.params = params or UHPParams(**overrides)
-        except TypeError as exc:
-            allowed = sorted(UHPParams.__dataclass_fields__)
-            raise ValueError(f"UHP: {exc}; allowed fields: {allowed}") from None
+        self.params = resolve_params("UHP", UHPParams, params, overrides)
         self.human_capacity = np.full(2, self.params.hand_capacity_n)
         self._p = param_array(self.params)
         edge = WORKSPACE_RADIUS_M / self.params.amplification
