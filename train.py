@@ -26,9 +26,11 @@ rollouts (``n_steps * n_envs``), so the final count can exceed ``--timesteps`` b
 rollout.
 
 Every file is written whole or not at all. ``--resume DIR`` continues an interrupted run
-(Ctrl-C saves a checkpoint first) from its newest checkpoint with the right timestep count,
-the saved VecNormalize statistics and, for off-policy algorithms, the replay buffer.
-Errors in the input exit with status 2 and a message naming what was wrong.
+from its newest checkpoint with the right timestep count, the saved VecNormalize
+statistics and, for off-policy algorithms, the replay buffer. Ctrl-C (or SIGTERM) stops
+training at the next env step, saves a checkpoint and exits with status 130 (143); a
+second signal quits at once. Errors in the input exit with status 2 and a message naming
+what was wrong.
 """
 from __future__ import annotations
 
@@ -131,7 +133,7 @@ def train(cfg, run_dir: Path, resume_from=None) -> int:
     import torch
 
     from agents.callbacks import (AtomicCheckpointCallback, InfoLoggerCallback,
-                                  MetricsEvalCallback, save_model_set)
+                                  MetricsEvalCallback, StopOnSignal, save_model_set)
     from agents.factory import load_model, make_model, make_vec_env, wrap_normalize
     from stable_baselines3.common.callbacks import CallbackList
 
@@ -172,18 +174,24 @@ def train(cfg, run_dir: Path, resume_from=None) -> int:
     evalcb = MetricsEvalCallback(eval_venv, run_dir, n_eval_episodes=t.eval_episodes,
                                  eval_freq=max(t.eval_freq // t.n_envs, 1), deterministic=True,
                                  verbose=0)
-    callbacks = CallbackList([InfoLoggerCallback(), ckpt, evalcb])
+    stop = StopOnSignal()
+    callbacks = CallbackList([stop, InfoLoggerCallback(), ckpt, evalcb])
     print(f"run directory: {run_dir}\n{t.algo.upper()} on {cfg.env.id}, "
           f"{start_steps} -> {t.timesteps} timesteps, {t.n_envs} envs, seed {t.seed}")
     t0 = time.perf_counter()
+    stop.install()
     try:
         model.learn(total_timesteps=remaining, callback=callbacks, tb_log_name=t.algo,
                     reset_num_timesteps=resume_from is None, progress_bar=t.progress_bar)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # a second Ctrl-C, or one outside the step loop
+        stop.requested = stop.requested or 2
+    finally:
+        stop.uninstall()
+    if stop.requested is not None:
         path = ckpt.save(int(model.num_timesteps))
         print(f"\ninterrupted at {model.num_timesteps} timesteps; checkpoint {path} saved. "
               f"Continue with: python train.py --resume {run_dir}", file=sys.stderr)
-        return 130
+        return 128 + int(stop.requested)  # 130 for Ctrl-C, 143 for SIGTERM
     wall = time.perf_counter() - t0
     _write_final(cfg, run_dir, model, save_model_set, wall, start_steps)
     print(f"trained {int(model.num_timesteps) - start_steps} timesteps in {wall:.1f} s "

@@ -104,6 +104,44 @@ class InfoLoggerCallback(BaseCallback):
         return True
 
 
+class StopOnSignal(BaseCallback):
+    """Ctrl-C / SIGTERM ask training to stop at the next env step instead of raising.
+
+    Why: a KeyboardInterrupt raised inside the numba-compiled env loop surfaces as a
+    ``SystemError`` from the dispatcher, not as KeyboardInterrupt, so it cannot be caught
+    reliably; a flag checked between steps always stops cleanly. A second signal gets the
+    default behaviour (immediate exit).
+    """
+
+    def __init__(self, signals=None):
+        super().__init__()
+        import signal
+
+        self._signal = signal
+        self.signals = signals if signals is not None else (signal.SIGINT, signal.SIGTERM)
+        self.requested: int | None = None
+        self._old = {}
+
+    def install(self) -> "StopOnSignal":
+        for sig in self.signals:
+            self._old[sig] = self._signal.signal(sig, self._handler)
+        return self
+
+    def uninstall(self) -> None:
+        for sig, old in self._old.items():
+            self._signal.signal(sig, old)
+        self._old = {}
+
+    def _handler(self, signum, frame):
+        self.requested = signum
+        self.uninstall()
+        print(f"\n{self._signal.Signals(signum).name}: stopping after this step and saving a "
+              f"checkpoint (send it again to quit at once)", flush=True)
+
+    def _on_step(self) -> bool:
+        return self.requested is None
+
+
 class AtomicCheckpointCallback(BaseCallback):
     """Every ``save_freq`` total timesteps: VecNormalize stats, replay buffer (off-policy)
     and model into ``run_dir/checkpoints/ckpt_<steps>_steps*``.

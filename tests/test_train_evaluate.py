@@ -378,9 +378,10 @@ def test_cli_evaluate_run_without_model(tmp_path):
 
 @needs_env
 @pytest.mark.slow
-def test_cli_ctrl_c_saves_a_checkpoint_and_resume_continues(tmp_path):
-    """Ctrl-C: a checkpoint at the interruption, exit 130 with the resume command; the
-    resumed run continues from exactly that timestep count."""
+@pytest.mark.parametrize("signame,status", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_cli_ctrl_c_saves_a_checkpoint_and_resume_continues(tmp_path, signame, status):
+    """Ctrl-C / SIGTERM: a checkpoint at the interruption, exit 130 / 143 with the resume
+    command; the resumed run continues from exactly that timestep count."""
     import re
     import signal
     import time
@@ -397,12 +398,12 @@ def test_cli_ctrl_c_saves_a_checkpoint_and_resume_continues(tmp_path):
         while not factory.list_checkpoints(run) and time.time() < deadline:
             time.sleep(0.5)
         assert factory.list_checkpoints(run), "no checkpoint within 600 s"
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(getattr(signal, signame))
         out, err = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130, err[-2000:]
+    assert proc.returncode == status, err[-2000:]
     m = re.search(r"interrupted at (\d+) timesteps", err)
     assert m and f"python train.py --resume {run}" in err, err[-2000:]
     steps = int(m.group(1))
