@@ -2,7 +2,7 @@
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-RUN    ?= runs/default
+RUN    ?= runs/default-$(shell date +%Y%m%d-%H%M%S)
 
 .PHONY: setup run test test-all bench reproduce clean
 
