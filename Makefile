@@ -2,7 +2,9 @@
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-RUN    ?= runs/default-$(shell date +%Y%m%d-%H%M%S)
+ifndef RUN
+RUN    := runs/default-$(shell date +%Y%m%d-%H%M%S)
+endif
 
 .PHONY: setup run test test-all bench reproduce clean
 
