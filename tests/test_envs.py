@@ -122,6 +122,7 @@ def test_attributes_and_action_mapping():
     ({"colour": "red"}, "unknown keyword argument 'colour'"),
     ({"model_variant": {"exclude_arm": True}}, "exclude_arm"),
 ])
+@pytest.mark.filterwarnings("ignore:.*not in the possible render_modes")  # gym's, before ours
 def test_bad_env_arguments_name_the_problem(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("rehab_envs/FiveBarCT-v0", **kwargs)
