@@ -183,3 +183,32 @@ def test_a_plant_with_its_own_step_must_match_the_env_step():
         gym.make("rehab_envs/UHPCT-v0", dt_s=0.0005)
     env = gym.make("rehab_envs/UHPCT-v0", dt_s=0.0005, plant_kwargs={"dt_s": 0.0005})
     assert env.unwrapped.n_substeps == 200
+
+
+def test_uhp_impedance_and_force_limits_are_safety_events():
+    """Peng's CT gains render g·500·λmax(D̂) ≈ 2,000 N/m on the UHP, over its 400 N/m limit."""
+    def episode(g):
+        env = gym.make("rehab_envs/UHPCT-v0").unwrapped
+        env.reset(seed=0)
+        while True:
+            _, r, term, trunc, info = env.step(env.physical_to_action([g]))
+            if term or trunc:
+                return env, r, info
+    env, r, info = episode(1.0)
+    stiff = env._log[:, env.layout.slices()["cdiag"]][:, 2]
+    assert stiff.min() > 400.0 and info["episode_metrics"]["safety_events"] > 0
+    assert info["reward_terms"]["safety"] == -env.weights.safety
+    _, _, info = episode(0.1)
+    assert info["episode_metrics"]["safety_events"] == 0
+
+
+def test_uhp_enforces_the_contact_force_limit():
+    from rehab_envs.plants import uhp
+    plant = uhp.UHP()
+    s = plant.initial_state(np.zeros(2), np.zeros(2))
+    p = plant.param_array()
+    u_big, _ = uhp.actuate(s, np.array([500.0, 0.0]), p)
+    u_lim, _ = uhp.actuate(s, np.array([60.0, 0.0]), p)
+    u_less, _ = uhp.actuate(s, np.array([30.0, 0.0]), p)
+    assert np.allclose(u_big, u_lim)          # 500 N was cut to the 60 N limit ...
+    assert not np.allclose(u_less, u_lim)     # ... and the motor command does depend on F_cmd

@@ -23,12 +23,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.linalg import mv
+from rehab_envs.core.linalg import lambda_max_sym, mv
 
 
 @njit(cache=True)
 def ct_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
-    """``ctrl_p = [scale_ff, kp_1..kp_m, kd_1..kd_m]``; ``assist = [g]``; diag = [|e|, g]."""
+    """``ctrl_p = [scale_ff, kp_1..kp_m, kd_1..kd_m]``; ``assist = [g]``.
+
+    diag = [‖e‖, g, rendered stiffness g·max(K_p)·λ_max(D̂) in N/m (or N·m/rad)]: the
+    impedance the position feedback presents at the interaction point, which plants with an
+    impedance limit (the UHP's 400 N/m) check.
+    """
     m = x.shape[0]
     g = assist[0]
     ff_scale = g if ctrl_p[0] > 0.5 else 1.0
@@ -40,9 +45,13 @@ def ct_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
         en += e * e
         acc[i] = ff_scale * des[2 * m + i] + g * (ctrl_p[1 + i] * e + ctrl_p[1 + m + i] * ed)
     F = mv(D, acc) + mv(C, xd) + G
-    diag = np.empty(2)
+    kp_max = 0.0
+    for i in range(m):
+        kp_max = max(kp_max, ctrl_p[1 + i])
+    diag = np.empty(3)
     diag[0] = np.sqrt(en)
     diag[1] = g
+    diag[2] = g * kp_max * lambda_max_sym(D)
     return F, diag
 
 
@@ -58,7 +67,7 @@ class ComputedTorque:
     reference = None
     assist_names = ("gain",)
     assist_units = ("1",)
-    diag_names = ("error_norm", "gain")
+    diag_names = ("error_norm", "gain", "stiffness_n_per_m")
 
     def __init__(self, kp: float | list = 500.0, kd: float | list = 150.0,
                  scale_feedforward: bool = False, gain_range: tuple[float, float] = (0.0, 1.0)):

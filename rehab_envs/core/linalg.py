@@ -116,3 +116,22 @@ def inv(A):
         e[j] = 1.0
         out[:, j] = solve(A, e)
     return out
+
+
+@njit(cache=True)
+def lambda_max_sym(A):
+    """Largest eigenvalue of a small symmetric positive semi-definite matrix (power iteration)."""
+    n = A.shape[0]
+    v = np.ones(n) / np.sqrt(n)
+    lam = 0.0
+    for _ in range(50):
+        w = mv(A, v)
+        nw = np.sqrt(np.sum(w * w))
+        if nw == 0.0:
+            return 0.0
+        v = w / nw
+        lam_new = np.sum(v * mv(A, v))
+        if abs(lam_new - lam) <= 1e-12 * abs(lam_new):
+            return lam_new
+        lam = lam_new
+    return lam

@@ -25,7 +25,8 @@ Reward (named terms, weights in ``reward_weights``; their weighted sum is the re
                    P_patient / (P_patient + P_robot + 1 mW) ∈ [0, 1] (reward own effort;
                    tremor and spastic reflexes are not effort — a patient model that
                    reports ``voluntary_power_w`` is credited with that, else with f_hᵀẋ);
-    ``safety``     −number of safety events in the period.
+    ``safety``     −1 if the period had any safety event (force or impedance limit,
+                   safety-stop region, numerical blow-up, leaving the workspace).
 
 Episode
     One task (``task.duration_s``); ``truncated`` at its end, ``terminated`` on numerical
@@ -333,15 +334,29 @@ class AssistEnv(gym.Env):
         return s, F_prev, n
 
     def _safety_events(self, blk) -> int:
-        """Steps flagged by the controller (a diag named ``safety``) or over the plant's force limit."""
-        n = 0
+        """1 ms steps with a safety event in this block.
+
+        Counted: a controller diag named ``safety`` (e.g. entering the safety-stop region);
+        for plants with ``safety_force_limit``, the patient's force or the controller's
+        commanded force above it (the plant enforces the limit on the latter); for plants with
+        ``impedance_limit_n_per_m``, a rendered stiffness (controller diag
+        ``stiffness_n_per_m``) above it.
+        """
+        n = blk["t"].shape[0]
+        if n == 0:
+            return 0
+        flag = np.zeros(n, dtype=bool)
         names = self.controller.diag_names
-        if "safety" in names and blk["cdiag"].shape[0]:
-            n += int(np.count_nonzero(blk["cdiag"][:, names.index("safety")] > 0.5))
+        if "safety" in names:
+            flag |= blk["cdiag"][:, names.index("safety")] > 0.5
         limit = getattr(self.plant, "safety_force_limit", None)
-        if limit is not None and blk["f_h"].shape[0]:
-            n += int(np.count_nonzero(np.linalg.norm(blk["f_h"], axis=1) > limit))
-        return n
+        if limit is not None:
+            flag |= np.linalg.norm(blk["f_h"], axis=1) > limit
+            flag |= np.linalg.norm(blk["F_cmd"], axis=1) > limit
+        k_lim = getattr(self.plant, "impedance_limit_n_per_m", None)
+        if k_lim is not None and "stiffness_n_per_m" in names:
+            flag |= blk["cdiag"][:, names.index("stiffness_n_per_m")] > k_lim
+        return int(np.count_nonzero(flag))
 
     def _reward_terms(self, stats, safety) -> dict[str, float]:
         tol = self.error_tolerance
@@ -349,7 +364,7 @@ class AssistEnv(gym.Env):
                 "assistance": -min(stats["robot_force"] / self._cap, 10.0),
                 "patient": stats["patient_pos_power"] / (
                     stats["patient_pos_power"] + stats["robot_pos_power"] + POWER_FLOOR_W),
-                "safety": -float(safety)}
+                "safety": -float(safety > 0)}
 
     def _obs(self) -> np.ndarray:
         m = self.plant.dim

@@ -834,7 +834,15 @@ def sea_loop(s, F_cmd, p):
 @njit(cache=True)
 def actuate(s, F_cmd, p):
     """``u = [τ_m1, τ_m2, τ_f1, τ_f2]``: SEA-loop motor torques (saturated) and this step's
-    implicit Coulomb friction torques; ``F_eff`` = the springs' present force at P_Cn."""
+    implicit Coulomb friction torques; ``F_eff`` = the springs' present force at P_Cn.
+
+    The commanded contact force is limited to the paper's safe ±60 N (by magnitude, keeping
+    its direction) before the SEA loop: the limit is enforced, and AssistEnv reports each
+    step the controller asked for more as a safety event.
+    """
+    fn = np.sqrt(F_cmd[0] * F_cmd[0] + F_cmd[1] * F_cmd[1])
+    if fn > CONTACT_FORCE_LIMIT_N:
+        F_cmd = F_cmd * (CONTACT_FORCE_LIMIT_N / fn)
     tau, _, Q, tau_s = sea_loop(s, F_cmd, p)
     u = np.empty(4)
     u[0], u[1] = tau[0], tau[1]
