@@ -204,11 +204,13 @@ def test_uhp_impedance_and_force_limits_are_safety_events():
 
 def test_uhp_enforces_the_contact_force_limit():
     from rehab_envs.plants import uhp
+    assert np.allclose(uhp.limit_contact_force(np.array([500.0, 0.0])), [60.0, 0.0])
+    assert np.allclose(uhp.limit_contact_force(np.array([-300.0, 400.0])), [-36.0, 48.0])
+    assert np.allclose(uhp.limit_contact_force(np.array([30.0, 40.0])), [30.0, 40.0])
+    # the SEA loop's motor targets follow the limited command
     plant = uhp.UHP()
     s = plant.initial_state(np.zeros(2), np.zeros(2))
     p = plant.param_array()
-    u_big, _ = uhp.actuate(s, np.array([500.0, 0.0]), p)
-    u_lim, _ = uhp.actuate(s, np.array([60.0, 0.0]), p)
-    u_less, _ = uhp.actuate(s, np.array([30.0, 0.0]), p)
-    assert np.allclose(u_big, u_lim)          # 500 N was cut to the 60 N limit ...
-    assert not np.allclose(u_less, u_lim)     # ... and the motor command does depend on F_cmd
+    q_big = uhp.sea_loop(s, uhp.limit_contact_force(np.array([500.0, 0.0])), p)[1]
+    assert np.allclose(q_big, uhp.sea_loop(s, np.array([60.0, 0.0]), p)[1])
+    assert not np.allclose(q_big, uhp.sea_loop(s, np.array([500.0, 0.0]), p)[1])

@@ -832,6 +832,15 @@ def sea_loop(s, F_cmd, p):
 
 
 @njit(cache=True)
+def limit_contact_force(F_cmd):
+    """F_cmd scaled down (direction kept) to at most the paper's safe 60 N."""
+    fn = np.sqrt(F_cmd[0] * F_cmd[0] + F_cmd[1] * F_cmd[1])
+    if fn > CONTACT_FORCE_LIMIT_N:
+        return F_cmd * (CONTACT_FORCE_LIMIT_N / fn)
+    return F_cmd.copy()
+
+
+@njit(cache=True)
 def actuate(s, F_cmd, p):
     """``u = [τ_m1, τ_m2, τ_f1, τ_f2]``: SEA-loop motor torques (saturated) and this step's
     implicit Coulomb friction torques; ``F_eff`` = the springs' present force at P_Cn.
@@ -840,10 +849,7 @@ def actuate(s, F_cmd, p):
     its direction) before the SEA loop: the limit is enforced, and AssistEnv reports each
     step the controller asked for more as a safety event.
     """
-    fn = np.sqrt(F_cmd[0] * F_cmd[0] + F_cmd[1] * F_cmd[1])
-    if fn > CONTACT_FORCE_LIMIT_N:
-        F_cmd = F_cmd * (CONTACT_FORCE_LIMIT_N / fn)
-    tau, _, Q, tau_s = sea_loop(s, F_cmd, p)
+    tau, _, Q, tau_s = sea_loop(s, limit_contact_force(F_cmd), p)
     u = np.empty(4)
     u[0], u[1] = tau[0], tau[1]
     for j in range(2):
