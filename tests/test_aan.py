@@ -1,5 +1,7 @@
 """Gain-switching AAN controller (seed 004 eqs 10-38): presets, switching, Lyapunov checks."""
 import numpy as np
+
+from rehab_envs.core.kernel import rk4_step as rk4
 import pytest
 
 from rehab_envs.controllers.aan import AANController, aan_control, mode_preset
@@ -7,14 +9,6 @@ from rehab_envs.plants.ntuh_arm import NTUHArm
 from rehab_envs.tasks.spline import ElbowShoulderRotation, ViaPointTrajectory
 
 DT = 1e-3
-
-
-def rk4(deriv, s, u, fh, p, dt):
-    k1 = deriv(s, u, fh, p)
-    k2 = deriv(s + 0.5 * dt * k1, u, fh, p)
-    k3 = deriv(s + 0.5 * dt * k2, u, fh, p)
-    k4 = deriv(s + dt * k3, u, fh, p)
-    return s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def closed_loop(plant, ctrl, task, T, assist=None, f_h=None, ref_offset=None, model_p=None):

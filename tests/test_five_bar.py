@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from rehab_envs.core.kernel import LogLayout
+from rehab_envs.core.kernel import LogLayout, rk4_step
 from rehab_envs.plants import five_bar as fb
 from rehab_envs.tasks.circle import PengCircle
 
@@ -173,11 +173,7 @@ def test_mujoco_and_analytic_trajectories_agree():
         t = k * dt
         u = np.array([0.5 + 0.2 * np.sin(5 * t), -0.3])
         f_h = np.array([1.0 + np.cos(4 * t), 2.0])
-        k1 = fb.deriv(sa, u, f_h, P)
-        k2 = fb.deriv(sa + 0.5 * dt * k1, u, f_h, P)
-        k3 = fb.deriv(sa + 0.5 * dt * k2, u, f_h, P)
-        k4 = fb.deriv(sa + dt * k3, u, f_h, P)
-        sa = sa + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        sa = rk4_step(fb.deriv, sa, u, f_h, P, dt)
         PLANT.mujoco_apply(model, data, u, f_h)
         mujoco.mj_step(model, data)
         worst = max(worst, np.linalg.norm(PLANT.mujoco_state(model, data)[:2] - sa[:2]))

@@ -1,20 +1,13 @@
 """UHP plant (seed 001): kinematics, energy, Jacobians, SEA loop, estimators, MuJoCo agreement."""
 import numpy as np
+
+from rehab_envs.core.kernel import rk4_step as rk4
 import pytest
 
 from rehab_envs.core.components import Plant
 from rehab_envs.plants import uhp as U
 
 RNG = np.random.default_rng(7)
-
-
-def rk4(deriv, s, u, f_h, p, dt):
-    """The loop's classical RK4 step (rehab_envs.core.kernel) with u and f_h held."""
-    k1 = deriv(s, u, f_h, p)
-    k2 = deriv(s + 0.5 * dt * k1, u, f_h, p)
-    k3 = deriv(s + 0.5 * dt * k2, u, f_h, p)
-    k4 = deriv(s + dt * k3, u, f_h, p)
-    return s + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def _frictionless(**kw):

@@ -106,6 +106,19 @@ class LogLayout:
 
 # ---- the composed loop --------------------------------------------------------------------
 
+def rk4_step(deriv, s, u, f_h, p, dt):
+    """The loop's classical RK4 step with ``u`` and ``f_h`` held, in plain Python.
+
+    For tests and scripts that step one plant kernel by hand; the generated loop inlines
+    the same four stages.
+    """
+    k1 = deriv(s, u, f_h, p)
+    k2 = deriv(s + 0.5 * dt * k1, u, f_h, p)
+    k3 = deriv(s + 0.5 * dt * k2, u, f_h, p)
+    k4 = deriv(s + dt * k3, u, f_h, p)
+    return s + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
 @njit(cache=True)
 def no_reference(t, x, xd, des, f_meas, assist, ctrl_p, mem, dt):
     """Reference of a controller that needs no regressor."""
