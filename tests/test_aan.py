@@ -1,9 +1,8 @@
 """Gain-switching AAN controller (seed 004 eqs 10-38): presets, switching, Lyapunov checks."""
 import numpy as np
-
-from rehab_envs.core.kernel import rk4_step as rk4
 import pytest
 
+from rehab_envs.core.kernel import rk4_step as rk4
 from rehab_envs.controllers.aan import AANController, aan_control, mode_preset
 from rehab_envs.plants.ntuh_arm import NTUHArm
 from rehab_envs.tasks.spline import ElbowShoulderRotation, ViaPointTrajectory

@@ -1,9 +1,8 @@
 """UHP plant (seed 001): kinematics, energy, Jacobians, SEA loop, estimators, MuJoCo agreement."""
 import numpy as np
-
-from rehab_envs.core.kernel import rk4_step as rk4
 import pytest
 
+from rehab_envs.core.kernel import rk4_step as rk4
 from rehab_envs.core.components import Plant
 from rehab_envs.plants import uhp as U
 
