@@ -60,7 +60,7 @@ def _rows():
     for seed in cohort_seeds("eval", 30):
         p = pop.sample_params(np.random.default_rng(seed))
         for pol, help_ in (("ct_paper", 1.0), ("learned", 0.5)):
-            rows.append({"policy": pol, "patient_seed": seed, "patient_patient": "mixed",
+            rows.append({"policy": pol, "patient_seed": seed, "patient_population": "mixed",
                          "rms_error_m": 0.01 * (1 - p.strength) / help_ + 1e-3 * rng.random(),
                          "mean_assist": help_ * (1 - p.strength),
                          **{f"patient_{k}": v for k, v in p.as_dict().items()},

@@ -62,7 +62,7 @@ def test_same_seed_same_patient_different_seed_different():
     c = pop.reset(np.random.default_rng(124), plant, task)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
     assert not np.array_equal(a[0], c[0])
-    assert a[2]["patient"] == "moderate" and 0.3 <= a[2]["strength"] <= 0.6
+    assert a[2]["population"] == "moderate" and 0.3 <= a[2]["strength"] <= 0.6
 
 
 def test_info_holds_every_parameter_and_arrays_have_layout_size():

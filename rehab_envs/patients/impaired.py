@@ -221,7 +221,7 @@ class ImpairedPatient:
 
     def reset(self, rng, plant, task):
         p, mem, info = build(self.params, rng, plant, task)
-        return p, mem, {"patient": self.name, **info}
+        return p, mem, {"population": self.name, **info}
 
     def __repr__(self):
         return f"ImpairedPatient({self.name!r})"

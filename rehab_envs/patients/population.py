@@ -190,7 +190,7 @@ class Population:
     def reset(self, rng, plant, task):
         params = self.sample_params(rng)
         p, mem, info = build(params, rng, plant, task)
-        return p, mem, {"patient": self.name, **info}
+        return p, mem, {"population": self.name, **info}
 
     def varying(self) -> list[str]:
         """Parameters that vary across this population's patients (for figures)."""
