@@ -36,7 +36,8 @@ ENVS = {
                          task_kwargs=dict(start="on_path"),
                          controller_kwargs=dict(scale_feedforward=True)),
     "UHPCT-v0": dict(plant="uhp", controller="ct", task="peng_circle",
-                     task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
+                     task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path"),
+                     controller_kwargs=dict(scale_feedforward=True)),
     "UHPAAN-v0": dict(plant="uhp", controller="aan", task="peng_circle",
                       task_kwargs=dict(radius_m=0.10, centre_m=(0.0, 0.0), start="on_path")),
     # k1 = 5e3 as for RRRRegion: keeps the sampled 1 kHz reference loop stable
