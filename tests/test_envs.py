@@ -214,3 +214,17 @@ def test_uhp_enforces_the_contact_force_limit():
     q_big = uhp.sea_loop(s, uhp.limit_contact_force(np.array([500.0, 0.0])), p)[1]
     assert np.allclose(q_big, uhp.sea_loop(s, np.array([60.0, 0.0]), p)[1])
     assert not np.allclose(q_big, uhp.sea_loop(s, np.array([500.0, 0.0]), p)[1])
+
+
+def test_region_envs_report_zhang_metrics_with_units():
+    env = gym.make("rehab_envs/FiveBarRegion-v0")
+    env.reset(seed=0)
+    for _ in range(30):
+        _, _, term, trunc, info = env.step(env.action_space.sample())
+    # end the episode early by running it out
+    while not (term or trunc):
+        _, _, term, trunc, info = env.step(env.action_space.sample())
+    em = info["episode_metrics"]
+    fr = [em[f"time_frac_{r}"] for r in ("human_dominant", "robot_dominant", "safety_stop")]
+    assert sum(fr) == pytest.approx(1.0)
+    assert em["rms_region_error_m"] >= 0.0 and em["rms_velocity_error_m_per_s"] > 0.0

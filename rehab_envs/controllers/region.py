@@ -82,6 +82,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.linalg import mtv, mv
+from rehab_envs.metrics import unit_suffix
 
 # ---- ctrl_p layout --------------------------------------------------------------------
 # [0] m  [1] k1  [2] a (default)  [3] alpha  [4] p  [5] -ln u*  [6] h_t  [7] beta  [8] sigma
@@ -526,8 +527,9 @@ class RegionController:
     def finalise_diag(self, sums: dict, n: int, dt: float) -> dict[str, float]:
         """Episode summary: Zhang & Cheah's RMS e_r, e_v (Table I), time per region, events."""
         n = max(int(n), 1)
-        return {"rms_region_error": math.sqrt(sums.get("sum_e_r2", 0.0) / n),
-                "rms_velocity_error": math.sqrt(sums.get("sum_e_v2", 0.0) / n),
+        u = unit_suffix(getattr(self, "_coord_unit", "m"))
+        return {f"rms_region_error_{u}": math.sqrt(sums.get("sum_e_r2", 0.0) / n),
+                f"rms_velocity_error_{u}_per_s": math.sqrt(sums.get("sum_e_v2", 0.0) / n),
                 "time_frac_human_dominant": sums.get("n_hdr", 0.0) / n,
                 "time_frac_robot_dominant": sums.get("n_rdr", 0.0) / n,
                 "time_frac_safety_stop": sums.get("n_ssr", 0.0) / n,
@@ -545,6 +547,7 @@ class RegionController:
     def param_array(self, plant) -> np.ndarray:
         m = plant.dim
         c = self.cfg
+        self._coord_unit = plant.coord_unit   # names the episode metrics' units
         nth = self._n_theta(plant)
         Ks = np.broadcast_to(np.asarray(c["K_s"], float), (m,))
         xi = np.zeros(m) if self.x_i is None else np.asarray(self.x_i, float)
