@@ -221,7 +221,7 @@ def test_region_envs_report_zhang_metrics_with_units():
     env.reset(seed=0)
     for _ in range(30):
         _, _, term, trunc, info = env.step(env.action_space.sample())
-    # end the episode early by running it out
+    # run the episode to its end
     while not (term or trunc):
         _, _, term, trunc, info = env.step(env.action_space.sample())
     em = info["episode_metrics"]
