@@ -126,7 +126,7 @@ def test_tremor_spectrum_peaks_at_configured_frequency(f0):
     x, v = des[:2].copy(), np.zeros(2)
     f = np.empty(n)
     for k in range(n):
-        f[k] = pat.force(k * dt, x, v, des, np.zeros(2), p, mem, noise[k], dt)[0][0]
+        f[k] = pat.force(k * dt, x, v, des, np.zeros(2), np.eye(2), p, mem, noise[k], dt)[0][0]
     seg = 10_000
     P = np.mean([np.abs(np.fft.rfft(f[i:i + seg] * np.hanning(seg))) ** 2
                  for i in range(0, n - seg + 1, seg // 2)], axis=0)
@@ -149,7 +149,7 @@ def _drive_velocity(pat, speed_fn, duration_s=2.0, dt=1e-3):
         v = speed_fn(k * dt)
         pos += v * dt
         f, d = pat.force(k * dt, np.array([pos, 0.0]), np.array([v, 0.0]), np.zeros(6),
-                         np.zeros(2), p, mem, noise, dt)
+                         np.zeros(2), np.eye(2), p, mem, noise, dt)
         out[k] = f[0]
         assert np.isclose(d[L.D.spastic_force], abs(f[0]), atol=1e-12)
     return out
@@ -282,7 +282,8 @@ def test_wrong_intent_episodes_fraction_and_geometry():
     prev = 0.0
     for k in range(n):
         des = task.desired(k * dt, tp)
-        d = pat.force(k * dt, des[:2], des[2:4], des, np.zeros(2), p, mem, noise[k], dt)[1]
+        d = pat.force(k * dt, des[:2], des[2:4], des, np.zeros(2), np.eye(2), p, mem, noise[k],
+                      dt)[1]
         on[k] = d[L.D.wrong_intent]
         if on[k] == 1.0 and prev == 0.0:
             off = mem[sl]

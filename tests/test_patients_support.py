@@ -51,12 +51,18 @@ def pm_measure(s, f_h, p, noise):
     return f_h.copy()
 
 
+@njit(cache=True)
+def pm_human_jacobian(s, p):
+    return np.eye(s.shape[0] // 2)
+
+
 class PointMass:
     """m-D point mass in metres (or radians with ``unit='rad'``)."""
 
     n_sensor_noise = 0
     force_unit = "N"
-    kernels = PlantKernels(pm_observe, pm_model, pm_regressor, pm_actuate, pm_deriv, pm_measure)
+    kernels = PlantKernels(pm_observe, pm_model, pm_regressor, pm_actuate, pm_deriv, pm_measure,
+                           pm_human_jacobian)
 
     def __init__(self, dim=2, capacity=40.0, unit="m"):
         self.name = "point_mass"
@@ -149,7 +155,8 @@ def simulate(patient, seed, duration_s=8.0, assist=0.0, dt=1e-3, dim=2, plant=No
     for k in range(n):
         t = k * dt
         des = task.desired(t, tp)
-        f_h, diag = patient.force(t, x, v, des, F_prev, pat_p, pat_mem, noise[k], dt)
+        f_h, diag = patient.force(t, x, v, des, F_prev, np.eye(m), pat_p, pat_mem, noise[k],
+                                  dt)
         a_k = assist if assist_fn is None else assist_fn(t)
         F = a_k * (kp * (des[:m] - x) + kd * (des[m:2 * m] - v))
         out["x"][k], out["xdot"][k] = x, v
@@ -182,6 +189,7 @@ def simulate_run_substeps(patient, seed, duration_s=1.0, assist=0.0, dt=1e-3, di
         s, 0.0, dt, n, np.array([assist]), task.desired, task.param_array(), k.observe,
         k.model, k.regressor, k.actuate, k.deriv, k.measure, plant.param_array(),
         plant.param_array(), pd_control, np.array([kp, kd]), np.zeros(0), patient.force,
-        pat_p, pat_mem, noise, patient.n_noise, np.zeros(plant.dim), log)
+        pat_p, pat_mem, noise, patient.n_noise, np.zeros(plant.dim), log,
+        human_jacobian=k.human_jacobian)
     assert done == n, "simulation blew up"
     return lay.split(log)

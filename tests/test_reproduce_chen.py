@@ -20,13 +20,13 @@ def test_thd_of_sine_and_square_wave():
 def test_patient_kernel_saturates_by_direction_and_adds_tremor():
     p = chen.patient_params(kp=10.0, kd=0.0, cap_pos=1.0, cap_neg=0.2, tremor_amp=0.0, m=2)
     des = np.array([1.0, -1.0, 0, 0, 0, 0])
-    f, _ = chen.chen_patient_force(0.0, np.zeros(2), np.zeros(2), des, np.zeros(2), p,
-                                   np.zeros(0), np.zeros(0), 1e-3)
+    f, _ = chen.chen_patient_force(0.0, np.zeros(2), np.zeros(2), des, np.zeros(2),
+                                   np.eye(2), p, np.zeros(0), np.zeros(0), 1e-3)
     np.testing.assert_allclose(f, [1.0, -0.2])
     p = chen.patient_params(kp=0.0, kd=0.0, cap_pos=1.0, cap_neg=1.0, tremor_amp=0.5,
                             tremor_hz=4.0, m=2)
-    f, _ = chen.chen_patient_force(1 / 16, np.zeros(2), np.zeros(2), des, np.zeros(2), p,
-                                   np.zeros(0), np.zeros(0), 1e-3)
+    f, _ = chen.chen_patient_force(1 / 16, np.zeros(2), np.zeros(2), des, np.zeros(2),
+                                   np.eye(2), p, np.zeros(0), np.zeros(0), 1e-3)
     np.testing.assert_allclose(f, [0.5, 0.5])
 
 

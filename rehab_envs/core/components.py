@@ -42,6 +42,7 @@ class PlantKernels(NamedTuple):
     actuate: Callable
     deriv: Callable
     measure: Callable
+    human_jacobian: Callable
 
 
 @runtime_checkable

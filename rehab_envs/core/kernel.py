@@ -27,6 +27,10 @@ Plant (state ``s`` is the plant's own vector, opaque to controllers)
         ``u`` and the patient's force ``f_h`` (interaction coordinates) held.
     ``measure(s, f_h, plant_p, noise) -> f_meas (m)``   the interaction force the
         controller sees (sensor model; ``noise`` is a row of standard normals).
+    ``human_jacobian(s, plant_p) -> J_h (m, m)``   ``ẋ = J_h q̇_h`` for the patient's own
+        joints: the patient's joint torques τ_h act as ``f_h = J_h^{-T} τ_h``. The
+        five-bar's arm gives J_3 (seed 000 eq 14); end-point plants and plants whose
+        coordinates are the patient's joints return the identity.
 
 Controller (``mem`` is the controller's explicit memory, updated in place)
     ``control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt)
@@ -37,9 +41,10 @@ Controller (``mem`` is the controller's explicit memory, updated in place)
     ``assist`` holds the physical assistance parameters chosen by the policy.
 
 Patient (``mem`` likewise)
-    ``force(t, x, xdot, des, F_robot, pat_p, mem, noise, dt) -> (f_h (m), diag (n_pd))``
+    ``force(t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt) -> (f_h (m), diag (n_pd))``
     ``F_robot`` is the robot's interaction force of the previous step (what the patient
-    feels); ``noise`` is a row of standard normals drawn from the env's seeded generator.
+    feels); ``J_h`` the plant's human Jacobian (limits act on the patient's joints);
+    ``noise`` is a row of standard normals drawn from the env's seeded generator.
 
 One step (zero-order hold over ``dt``): desired -> patient force -> measured force ->
 model (+ regressor) -> controller -> actuator limits -> RK4 of the plant with ``u`` and
@@ -141,7 +146,9 @@ def control_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p
     m = F_prev.shape[0]
     des = task_desired(t, task_p)
     x, xd = plant_observe(s, plant_p)
-    f_h, pdiag = patient_force(t, x, xd, des, F_prev, pat_p, pat_mem, noise_row[:n_pat_noise], dt)
+    J_h = plant_human_jacobian(s, plant_p)
+    f_h, pdiag = patient_force(t, x, xd, des, F_prev, J_h, pat_p, pat_mem,
+                               noise_row[:n_pat_noise], dt)
     f_meas = plant_measure(s, f_h, plant_p, noise_row[n_pat_noise:])
     xm, xdm, D, C, G = plant_model(s, model_p)
     v, a = ctrl_reference(t, xm, xdm, des, f_meas, assist, ctrl_p, ctrl_mem, dt)
@@ -180,7 +187,8 @@ def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pa
 """
 
 _SLOTS = ("task_desired", "plant_observe", "plant_model", "plant_regressor", "plant_actuate",
-          "plant_deriv", "plant_measure", "ctrl_reference", "ctrl_control", "patient_force")
+          "plant_deriv", "plant_measure", "ctrl_reference", "ctrl_control", "patient_force",
+          "plant_human_jacobian")
 _RUNNERS: dict = {}
 
 
@@ -223,7 +231,7 @@ def _remove_stale(d: Path, prefix: str, keep: str) -> None:
 
 
 def make_runner(desired, observe, model, regressor, actuate, deriv, measure, control, force,
-                reference=None):
+                reference=None, *, human_jacobian):
     """The composed loop for one (task, plant, controller, patient): a module with
     ``run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
     pat_mem, noise, n_pat_noise, F_prev, log) -> (s, F_prev, n_done)`` and
@@ -233,7 +241,8 @@ def make_runner(desired, observe, model, regressor, actuate, deriv, measure, con
     """
     if reference is None:
         reference, regressor = no_reference, no_regressor
-    fns = (desired, observe, model, regressor, actuate, deriv, measure, reference, control, force)
+    fns = (desired, observe, model, regressor, actuate, deriv, measure, reference, control, force,
+           human_jacobian)
     key = fns
     if key in _RUNNERS:
         return _RUNNERS[key]
@@ -263,12 +272,12 @@ def make_runner(desired, observe, model, regressor, actuate, deriv, measure, con
 
 def run_substeps(s, t0, dt, n_sub, assist, desired, task_p, observe, model, regressor, actuate,
                  deriv, measure, plant_p, model_p, control, ctrl_p, ctrl_mem, force, pat_p,
-                 pat_mem, noise, n_pat_noise, F_prev, log, reference=None):
+                 pat_mem, noise, n_pat_noise, F_prev, log, reference=None, *, human_jacobian):
     """Run ``n_sub`` steps of a composition given its kernels; returns ``(s, F_prev, n_done)``.
 
     Convenience for tests and scripts: builds (or reuses) the composed loop and calls it.
     """
     runner = make_runner(desired, observe, model, regressor, actuate, deriv, measure, control,
-                         force, reference)
+                         force, reference, human_jacobian=human_jacobian)
     return runner.run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem,
                       pat_p, pat_mem, noise, n_pat_noise, F_prev, log)

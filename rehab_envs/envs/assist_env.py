@@ -179,7 +179,8 @@ class AssistEnv(gym.Env):
         k = self.plant.kernels
         self._loop = make_runner(self.task.desired, k.observe, k.model, k.regressor, k.actuate,
                                  k.deriv, k.measure, self.controller.control,
-                                 self.patient.force, getattr(self.controller, "reference", None))
+                                 self.patient.force, getattr(self.controller, "reference", None),
+                                 human_jacobian=k.human_jacobian)
 
     # -- descriptions -----------------------------------------------------------------
     def observation_fields(self) -> list[tuple[str, int, str]]:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.linalg import mtv, solve
 from rehab_envs.patients import layout as L
 from rehab_envs.patients.fatigue import L_D_PER_S, L_R_PER_S, REST_TARGET_LOAD, three_cc_r_1d
 from rehab_envs.patients.layout import MS, MV, N_DIAG, N_MS, N_MV, N_PS, D, S, V
@@ -34,11 +35,15 @@ from rehab_envs.patients.wrong_intent import wrong_intent_update
 
 
 @njit(cache=True)
-def impaired_force(t, x, xdot, des, F_robot, pat_p, mem, noise, dt):
+def impaired_force(t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt):
     """The patient kernel (ABI of :mod:`rehab_envs.core.kernel`).
 
-    One pass over the coordinates with the condition modules' scalar cores, so the only
-    allocations per step are the two outputs (this runs 1,000 times per simulated second).
+    Intent is formed in interaction coordinates; fatigue, motor noise and the capacity limit
+    act on the patient's *joints* — on ``τ = J_hᵀ f`` with ``f = J_h^{-T} τ`` back at the
+    hand — so on the five-bar the force a patient can produce depends on the arm's posture
+    (seed 000 eq 14). For end-point plants J_h = I and this is the per-coordinate limit.
+    Tremor and reflexes act in interaction coordinates. The only allocations per step are a
+    few m-vectors (this runs 1,000 times per simulated second).
     """
     m = x.shape[0]
     p = pat_p
@@ -72,10 +77,11 @@ def impaired_force(t, x, xdot, des, F_robot, pat_p, mem, noise, dt):
     a_r, a_c = spastic_factors(p[S.spastic_tau_s], p[S.catch_tau_s], dt)
     v_th = p[S.spastic_threshold]
 
-    f_h = np.empty(m)
-    e2 = fv2 = ft2 = fs2 = mf_sum = tl_sum = pw = pw_vol = 0.0
+    # 1. voluntary intent per interaction coordinate: perceived error now and τ ago
+    #    (ring buffer row = [e (m), ė (m)])
+    f_int = np.empty(m)
+    e2 = 0.0
     for i in range(m):
-        # voluntary: perceived error now and τ ago (ring buffer row = [e (m), ė (m)])
         e = des[i] + mem[o_wi + i] - x[i]
         ed = des[m + i] - xdot[i]
         w = o_buf + head * 2 * m
@@ -85,34 +91,44 @@ def impaired_force(t, x, xdot, des, F_robot, pat_p, mem, noise, dt):
         e_del = mem[rd + i]
         ed_del = mem[rd + m + i]
         e2 += e_del * e_del
-        f_int = effort * intent_1d(e, ed, e_del, ed_del, des[2 * m + i], p[o_mass + i],
-                                   w_i, w_v, zeta, ffg)
-        # fatigue: target load -> 3CC-r -> residual capacity limits the force
-        cap = p[o_cap + i]
-        tl = min(abs(f_int) / cap, 1.0) if cap > 0.0 else 0.0
-        ma, mr, mf = three_cc_r_1d(mem[o_ma + i], mem[o_mr + i], mem[o_mf + i], tl,
+        f_int[i] = effort * intent_1d(e, ed, e_del, ed_del, des[2 * m + i], p[o_mass + i],
+                                      w_i, w_v, zeta, ffg)
+
+    # 2. at the patient's joints: target load -> 3CC-r -> residual capacity limits the
+    #    torque; signal-dependent OU motor noise (noise[0:m]) on each joint's command
+    tau_int = mtv(J_h, f_int)
+    tau_vol = np.empty(m)
+    mf_sum = tl_sum = 0.0
+    for j in range(m):
+        cap = p[o_cap + j]
+        tl = min(abs(tau_int[j]) / cap, 1.0) if cap > 0.0 else 0.0
+        ma, mr, mf = three_cc_r_1d(mem[o_ma + j], mem[o_mr + j], mem[o_mf + j], tl,
                                    p[S.fatigue_F], p[S.fatigue_R], p[S.fatigue_r],
                                    p[S.fatigue_LD], p[S.fatigue_LR], p[S.fatigue_rest_tl], dt)
-        mem[o_ma + i], mem[o_mr + i], mem[o_mf + i] = ma, mr, mf
-        # signal-dependent OU motor noise (noise[0:m]), then the capacity limit
-        n = a_n * mem[o_noise + i] + b_n * noise[i]
-        mem[o_noise + i] = n
-        f_vol = clip_1d(f_int * (1.0 + sigma_n * n), cap * (1.0 - mf))
-        # involuntary: tremor (noise[m:2m]) and stretch reflex
+        mem[o_ma + j], mem[o_mr + j], mem[o_mf + j] = ma, mr, mf
+        n = a_n * mem[o_noise + j] + b_n * noise[j]
+        mem[o_noise + j] = n
+        tau_vol[j] = clip_1d(tau_int[j] * (1.0 + sigma_n * n), cap * (1.0 - mf))
+        mf_sum += mf
+        tl_sum += tl
+    f_vol = solve(J_h.T, tau_vol)
+
+    # 3. involuntary, in interaction coordinates: tremor (noise[m:2m]) and stretch reflex
+    f_h = np.empty(m)
+    fv2 = ft2 = fs2 = pw = pw_vol = 0.0
+    for i in range(m):
         ph, f_tr = tremor_1d(mem[o_phase + i], noise[m + i], p[o_tamp + i], dphase, sigma_ph)
         mem[o_phase + i] = ph
         rf, ca, ab, f_sp = spastic_1d(xdot[i], mem[o_refl + i], mem[o_catch + i],
                                       mem[o_above + i], p[o_sg + i], v_th, a_r, a_c,
                                       p[o_cf + i])
         mem[o_refl + i], mem[o_catch + i], mem[o_above + i] = rf, ca, ab
-        f_h[i] = f_vol + f_tr + f_sp
-        fv2 += f_vol * f_vol
+        f_h[i] = f_vol[i] + f_tr + f_sp
+        fv2 += f_vol[i] * f_vol[i]
         ft2 += f_tr * f_tr
         fs2 += f_sp * f_sp
-        mf_sum += mf
-        tl_sum += tl
         pw += f_h[i] * xdot[i]
-        pw_vol += f_vol * xdot[i]
+        pw_vol += f_vol[i] * xdot[i]
 
     # slacking: effort follows the perceived error (used from the next step)
     e_norm = np.sqrt(e2)
@@ -162,9 +178,13 @@ def build(params: PatientParams, rng: np.random.Generator, plant, task):
                          f"allowed: {sorted(UNIT_SCALE)}")
     pu = UNIT_SCALE[unit]
     cap_h = np.asarray(plant.human_capacity, float).reshape(-1)
-    if cap_h.shape != (m,) or not np.all(np.isfinite(cap_h)) or np.any(cap_h < 0):
-        raise ValueError(f"patient: plant '{plant.name}' human_capacity must be {m} finite "
-                         f"values >= 0, got {cap_h.tolist()}")
+    # the voluntary limit acts at the patient's joints: the plant's joint capacities where it
+    # models the arm (five-bar: shoulder, elbow in N·m), else the interaction-coordinate ones
+    cap_j = np.asarray(getattr(plant, "human_joint_capacity", cap_h), float).reshape(-1)
+    for name, cap in (("human_capacity", cap_h), ("human_joint_capacity", cap_j)):
+        if cap.shape != (m,) or not np.all(np.isfinite(cap)) or np.any(cap < 0):
+            raise ValueError(f"patient: plant '{plant.name}' {name} must be {m} finite "
+                             f"values >= 0, got {cap.tolist()}")
     u = rng.uniform(-1.0, 1.0, m)
     phase0 = rng.uniform(0.0, 2.0 * np.pi, m)
     strength = np.clip(params.strength * (1.0 + params.strength_spread * u), 0.0, 1.0)
@@ -185,7 +205,7 @@ def build(params: PatientParams, rng: np.random.Generator, plant, task):
         fatigue_LR=L_R_PER_S, fatigue_rest_tl=REST_TARGET_LOAD,
         wi_rate=params.wrong_intent_rate_per_s, wi_duration_s=params.wrong_intent_duration_s,
         wi_offset=params.wrong_intent_offset * pu)
-    vec = dict(capacity=cap_h * strength, mass=mass,
+    vec = dict(capacity=cap_j * strength, mass=mass,
                tremor_amp=params.tremor_amplitude_frac * cap_h,
                spastic_gain=params.spastic_gain * cap_h / pu,
                catch_force=params.catch_frac * cap_h)
@@ -203,7 +223,7 @@ def build(params: PatientParams, rng: np.random.Generator, plant, task):
     mem[L.mem_vec("MR", m)] = 1.0 - params.fatigue_initial
 
     info = {f"{k}": v for k, v in params.as_dict().items()}
-    info.update(capacity=(cap_h * strength).tolist(), strength_per_coord=strength.tolist(),
+    info.update(capacity=(cap_j * strength).tolist(), strength_per_coord=strength.tolist(),
                 internal_mass=mass.tolist(), patient_unit=UNIT_LABEL[unit])
     return p, mem, info
 

@@ -14,7 +14,7 @@ from numba import njit
 
 
 @njit(cache=True)
-def peng_force(t, x, xd, des, F_robot, pat_p, mem, noise, dt):
+def peng_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
     """Seed 000 eqs 27-28; ``pat_p = [amplitude_n, period_s]``."""
     w = 2.0 * np.pi / pat_p[1]
     a = pat_p[0] * np.sin(2.0 * w * t)
@@ -25,7 +25,7 @@ def peng_force(t, x, xd, des, F_robot, pat_p, mem, noise, dt):
 
 
 @njit(cache=True)
-def constant_force(t, x, xd, des, F_robot, pat_p, mem, noise, dt):
+def constant_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
     """``pat_p`` is the force itself (interaction coordinates)."""
     return pat_p.copy(), np.empty(0)
 

@@ -24,9 +24,14 @@ coordinates (per coordinate i, ``e = x_target − x``, ``ė = ẋ_d − ẋ``)::
 - *Motor noise*: signal-dependent (Harris & Wolpert 1998), ``f ← f (1 + σ n)`` with ``n`` an
   Ornstein–Uhlenbeck process of unit variance and correlation time τ_n, discretised
   exactly (``n ← a n + √(1−a²) ξ``, ``a = e^{−dt/τ_n}``) so its effect does not depend on dt.
-- *Capacity*: the result is clipped per coordinate to ``±capacity_i · (1 − M_F,i)``,
-  ``capacity = plant.human_capacity × strength`` and ``1 − M_F`` the fatigue model's
-  residual capacity. Strength 0 ⇒ no voluntary force at all.
+- *Capacity*: the intent is mapped to the patient's joints, ``τ = J_hᵀ f`` (the plant's
+  ``human_jacobian``: the arm's J_3 on the five-bar, the identity on end-point plants and on
+  NTUH-ARM, whose coordinates are the joints), clipped per joint to
+  ``±capacity_j · (1 − M_F,j)`` with ``capacity = plant.human_joint_capacity × strength``
+  (``plant.human_capacity`` where the plant has no arm model) and ``1 − M_F`` the fatigue
+  model's residual capacity, and mapped back, ``f = J_h^{-T} τ``. So the hand force a
+  five-bar patient can produce depends on the arm's posture. Strength 0 ⇒ no voluntary
+  force at all.
 """
 from __future__ import annotations
 

@@ -80,7 +80,11 @@ class FiveBarParams:
     elbow_signs: tuple[float, float, float] = (-1.0, 1.0, -1.0)  # *ours*
     motor_torque_limit_nm: float = 5.0       # §III-3, Fig. 7
     min_branch_margin_m: float = 0.01        # *ours*: keep away from stretched/folded branches
-    hand_capacity_n: float = 40.0            # *ours*: healthy planar hand force capacity
+    hand_capacity_n: float = 40.0            # *ours*: force scale of tremor/reflexes at the hand
+    # *ours*: healthy peak torques of the patient's shoulder (horizontal flexion/extension)
+    # and elbow (flexion/extension) in the horizontal plane, N·m — the voluntary limit, mapped
+    # to the hand through J_3 (so the hand force the patient can produce depends on posture)
+    arm_torque_capacity_nm: tuple[float, float] = (50.0, 40.0)
 
     def __post_init__(self):
         if len(self.links) != 6:
@@ -353,6 +357,15 @@ def deriv(s, u, f_h, p):
 
 
 @njit(cache=True)
+def human_jacobian(s, p):
+    """J_3 of the patient's arm (branch 3) at the handle: Ẋ = J_3 [θ̇_shoulder, θ̇_elbow];
+    the patient's joint torques τ_3 act at the hand as f_h = J_3^{-T} τ_3 (eq 14)."""
+    ka, kb = _BRANCH_LINKS[2]
+    return _to_array(branch_jacobian(*branch_geometry(s[0], s[1], p, 2),
+                                     p[_P_LINK + 4 * ka], p[_P_LINK + 4 * kb]))
+
+
+@njit(cache=True)
 def measure(s, f_h, p, noise):
     """An ideal handle force sensor (the paper's controller does not measure f_h)."""
     return f_h.copy()
@@ -456,11 +469,12 @@ class FiveBar:
     coord_unit = "m"
     force_unit = "N"
     kernels = PlantKernels(observe=observe, model=model, regressor=regressor, actuate=actuate,
-                           deriv=deriv, measure=measure)
+                           deriv=deriv, measure=measure, human_jacobian=human_jacobian)
 
     def __init__(self, params: FiveBarParams | None = None, **overrides):
         self.params = resolve_params("FiveBar", FiveBarParams, params, overrides)
         self.human_capacity = np.full(2, self.params.hand_capacity_n)
+        self.human_joint_capacity = np.asarray(self.params.arm_torque_capacity_nm, float)
         self._p = param_array(self.params)
 
     # -- Plant API --

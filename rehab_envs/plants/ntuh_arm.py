@@ -708,6 +708,12 @@ def interaction_torque(s, f_h, p):
 
 
 @njit(cache=True)
+def human_jacobian(s, p):
+    """Identity: the interaction coordinates are the patient's own joints."""
+    return np.eye(4)
+
+
+@njit(cache=True)
 def measure(s, f_h, p, noise):
     """The measured human torque (eqs 2–5) with bias and ``noise`` (12 standard normals)."""
     q = s[:4]
@@ -826,7 +832,7 @@ class NTUHArm:
     # f_meas = τ_m − G_h: an AAN-type controller must add G back (gravity compensation)
     measured_force_includes_gravity = True
     kernels = PlantKernels(observe=observe, model=model, regressor=regressor, actuate=actuate,
-                           deriv=deriv, measure=measure)
+                           deriv=deriv, measure=measure, human_jacobian=human_jacobian)
 
     def __init__(self, params: NTUHArmParams | None = None, **overrides):
         self.params = resolve_params("NTUHArm", NTUHArmParams, params, overrides)

@@ -501,6 +501,12 @@ def deriv(s, u, f_h, p):
 
 
 @njit(cache=True)
+def human_jacobian(s, p):
+    """Identity: the patient acts at the end effector (an end-point plant)."""
+    return np.eye(3)
+
+
+@njit(cache=True)
 def measure(s, f_h, p, noise):
     """An ideal end-effector force sensor."""
     return f_h.copy()
@@ -553,7 +559,7 @@ class RRR:
     coord_unit = "m"
     force_unit = "N"
     kernels = PlantKernels(observe=observe, model=model, regressor=regressor, actuate=actuate,
-                           deriv=deriv, measure=measure)
+                           deriv=deriv, measure=measure, human_jacobian=human_jacobian)
     paper_q0_rad = (2.3, 2.7, 1.2)   # seed 003 §V-A
 
     def __init__(self, params: RRRParams | None = None, **overrides):

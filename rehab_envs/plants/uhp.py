@@ -990,6 +990,12 @@ def sensors(s, p, noise):
 
 
 @njit(cache=True)
+def human_jacobian(s, p):
+    """Identity: the patient acts at the contact point (an end-point plant)."""
+    return np.eye(2)
+
+
+@njit(cache=True)
 def measure(s, f_h, p, noise):
     """Estimated patient force at P_Cn from the prototype's sensors (quasi-static eq 52)."""
     qm, nA, nB = sensors(s, p, noise)
@@ -1062,7 +1068,7 @@ class UHP:
     impedance_limit_n_per_m = CONTACT_IMPEDANCE_LIMIT_N_PER_M
     workspace_radius_m = WORKSPACE_RADIUS_M
     kernels = PlantKernels(observe=observe, model=model, regressor=regressor, actuate=actuate,
-                           deriv=deriv, measure=measure)
+                           deriv=deriv, measure=measure, human_jacobian=human_jacobian)
 
     def __init__(self, params: UHPParams | None = None, **overrides):
         self.params = resolve_params("UHP", UHPParams, params, overrides)

@@ -61,7 +61,7 @@ DT = 0.001
 
 
 @njit(cache=True)
-def chen_patient_force(t, x, xd, des, F_robot, pat_p, mem, noise, dt):
+def chen_patient_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
     """``pat_p = [kp (m), kd (m), cap_pos (m), cap_neg (m), tremor_amp (m), tremor_hz,
     lead_s]``: PD toward the anticipated target ``θ_d + lead·θ̇_d``."""
     m = x.shape[0]
@@ -114,7 +114,7 @@ def simulate(plant, controller, task, pat_p, assist=None, model_p=None, duration
                               k.model, k.regressor, k.actuate, k.deriv, k.measure,
                               plant.param_array(), mp, controller.control, cp, mem,
                               chen_patient_force, pat_p, np.zeros(0), noise, 0,
-                              np.zeros(plant.dim), log)
+                              np.zeros(plant.dim), log, human_jacobian=k.human_jacobian)
     if done < n:
         raise RuntimeError(f"chen: simulation became non-finite after {done} of {n} steps")
     out = lay.split(log)

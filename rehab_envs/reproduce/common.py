@@ -97,7 +97,7 @@ def simulate(plant, controller, task, patient, assist, duration_s: float, dt_s: 
     k = plant.kernels
     loop = make_runner(task.desired, k.observe, k.model, k.regressor, k.actuate, k.deriv,
                        k.measure, controller.control, patient.force,
-                       getattr(controller, "reference", None))
+                       getattr(controller, "reference", None), human_jacobian=k.human_jacobian)
     rng = np.random.default_rng(seed)
     pat_p, pat_mem, _ = patient.reset(rng, plant, task)
     start = task.start()

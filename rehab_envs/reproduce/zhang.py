@@ -48,7 +48,8 @@ def simulate(plant, controller, task, s0, f_h, duration_s, dt_s=1e-3, assist=Non
                               k.deriv, k.measure, pp, mp, controller.control, cp, mem,
                               constant_force, np.asarray(f_h, float), np.zeros(0),
                               np.zeros((n, 0)), 0, np.zeros(plant.dim), log,
-                              reference=controller.reference)
+                              reference=controller.reference,
+                              human_jacobian=k.human_jacobian)
     out = lay.split(log[:done])
     out["diag"] = {name: out["cdiag"][:, i] for i, name in enumerate(controller.diag_names)}
     out["n_done"] = done
