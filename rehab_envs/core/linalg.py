@@ -120,17 +120,35 @@ def inv(A):
 
 @njit(cache=True)
 def lambda_max_sym(A):
-    """Largest eigenvalue of a small symmetric positive semi-definite matrix (power iteration)."""
+    """Largest eigenvalue of a small symmetric positive semi-definite matrix.
+
+    Closed form for 2x2 (the planar plants: this runs in the 1 kHz loop); allocation-free
+    power iteration otherwise.
+    """
     n = A.shape[0]
+    if n == 1:
+        return A[0, 0]
+    if n == 2:
+        h = 0.5 * (A[0, 0] - A[1, 1])
+        return 0.5 * (A[0, 0] + A[1, 1]) + np.sqrt(h * h + A[0, 1] * A[1, 0])
     v = np.ones(n) / np.sqrt(n)
+    w = np.empty(n)
     lam = 0.0
-    for _ in range(50):
-        w = mv(A, v)
-        nw = np.sqrt(np.sum(w * w))
+    for _ in range(200):
+        nw = 0.0
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += A[i, j] * v[j]
+            w[i] = acc
+            nw += acc * acc
+        nw = np.sqrt(nw)
         if nw == 0.0:
             return 0.0
-        v = w / nw
-        lam_new = np.sum(v * mv(A, v))
+        lam_new = 0.0
+        for i in range(n):
+            lam_new += v[i] * w[i]
+            v[i] = w[i] / nw
         if abs(lam_new - lam) <= 1e-12 * abs(lam_new):
             return lam_new
         lam = lam_new

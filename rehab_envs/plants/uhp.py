@@ -480,13 +480,33 @@ def _elements(phi1, p):
 
 
 @njit(cache=True)
+def _element_terms(k, lc, c1, s1, c2, s2, c3, s3, dphi2, dphi3, Hw, l3, l4, l9, d1):
+    """Element k's scalars for the closed-form model: COM height w on π, the COM's rates
+    (dy, dw) per unit φ̇1, (cos, sin) of its angle ψ, ψ' = dψ/dφ1, and which principal
+    moment (2 = I2, 3 = I3) acts as I_y and I_z. E1..E3 lie along the bar (eq 45), E4 is the
+    transverse bar from P_H, E5 the parallel bar from P_I (same geometry as :func:`_elements`)."""
+    if k < 3:
+        if k == 0:
+            c = -(l3 - lc)
+        elif k == 1:
+            c = l4 + d1 - lc
+        else:
+            c = l4 + d1 + lc
+        return c * c1, -c * c1, -c * s1, c1, s1, 1.0, 3, 2
+    if k == 3:
+        return (Hw - lc * s3, -l9 * c2 * dphi2 + lc * s3 * dphi3,
+                -l9 * s2 * dphi2 - lc * c3 * dphi3, c3, s3, dphi3, 2, 3)
+    return lc * c2, -lc * c2 * dphi2, -lc * s2 * dphi2, c2, s2, dphi2, 3, 2
+
+
+@njit(cache=True)
 def _ab(phi1, p):
     """Diagonal mass matrix entries a(φ1), b(φ1) and gravity sums Σ m w, Σ m w'.
 
     Scalar re-statement of :func:`_elements` (no allocation: this runs 3x per ``deriv``).
     """
     phi2, phi3, dphi2, dphi3, Hy, Hw = fourbar(phi1, p)
-    l3, l4, l9, l10 = _L(p, 3), _L(p, 4), _L(p, 9), _L(p, 10)
+    l3, l4, l9 = _L(p, 3), _L(p, 4), _L(p, 9)
     d1 = p[_P_D1]
     s1, c1 = math.sin(phi1), math.cos(phi1)
     s2, c2, s3, c3 = math.sin(phi2), math.cos(phi2), math.sin(phi3), math.cos(phi3)
@@ -496,25 +516,10 @@ def _ab(phi1, p):
     mdw = 0.0
     for k in range(5):
         m = p[_P_MASS + k]
-        I1, I2, I3 = p[_P_INER + 3 * k], p[_P_INER + 3 * k + 1], p[_P_INER + 3 * k + 2]
-        lc = p[_P_LCM + k]
-        if k < 3:
-            if k == 0:
-                c = -(l3 - lc)
-            elif k == 1:
-                c = l4 + d1 - lc
-            else:
-                c = l4 + d1 + lc
-            w, dy, dw = c * c1, -c * c1, -c * s1
-            cp, sp, dpsi, Iy, Iz = c1, s1, 1.0, I3, I2
-        elif k == 3:
-            w = Hw - lc * s3
-            dy = -l9 * c2 * dphi2 + lc * s3 * dphi3
-            dw = -l9 * s2 * dphi2 - lc * c3 * dphi3
-            cp, sp, dpsi, Iy, Iz = c3, s3, dphi3, I2, I3
-        else:
-            w, dy, dw = lc * c2, -lc * c2 * dphi2, -lc * s2 * dphi2
-            cp, sp, dpsi, Iy, Iz = c2, s2, dphi2, I3, I2
+        w, dy, dw, cp, sp, dpsi, jy, jz = _element_terms(k, p[_P_LCM + k], c1, s1, c2, s2, c3, s3,
+                                                         dphi2, dphi3, Hw, l3, l4, l9, d1)
+        o = _P_INER + 3 * k
+        I1, Iy, Iz = p[o], p[o + jy - 1], p[o + jz - 1]
         a += m * w * w + Iy * cp * cp + Iz * sp * sp
         b += m * (dy * dy + dw * dw) + I1 * dpsi * dpsi
         mw += m * w
@@ -653,24 +658,8 @@ def _ab_columns(phi1, p):
     MW = np.zeros(20)
     MDW = np.zeros(20)
     for k in range(5):
-        lc = p[_P_LCM + k]
-        if k < 3:
-            if k == 0:
-                c = -(l3 - lc)
-            elif k == 1:
-                c = l4 + d1 - lc
-            else:
-                c = l4 + d1 + lc
-            w, dy, dw = c * c1, -c * c1, -c * s1
-            cp, sp, dpsi, jy, jz = c1, s1, 1.0, 3, 2
-        elif k == 3:
-            w = Hw - lc * s3
-            dy = -l9 * c2 * dphi2 + lc * s3 * dphi3
-            dw = -l9 * s2 * dphi2 - lc * c3 * dphi3
-            cp, sp, dpsi, jy, jz = c3, s3, dphi3, 2, 3
-        else:
-            w, dy, dw = lc * c2, -lc * c2 * dphi2, -lc * s2 * dphi2
-            cp, sp, dpsi, jy, jz = c2, s2, dphi2, 3, 2
+        w, dy, dw, cp, sp, dpsi, jy, jz = _element_terms(k, p[_P_LCM + k], c1, s1, c2, s2, c3, s3,
+                                                         dphi2, dphi3, Hw, l3, l4, l9, d1)
         o = 4 * k
         A[o] = w * w
         B[o] = dy * dy + dw * dw
