@@ -89,18 +89,19 @@ TARGETS = (
            ("sensor_wrenches", "_ft_transform", "torque_from_sensors", "_min_norm_wrench"),
            ("tests/test_mutants_plants.py", "tests/test_ntuh_arm.py"), max_mutants=6),
     # Mancisidor et al. eqs 1-18: SEA kinematics, tensions, passive angles, spring forces
-    Target("rehab_envs/plants/uhp.py",
+    Target("rehab_envs/plants/uhp/sea.py",
            ("spring_kinematics", "tensions", "passive_angles", "spring_forces"),
            ("tests/test_mutants_plants.py", "tests/test_uhp.py"), max_mutants=6),
     # eq 19: motor model of the SEA loop
-    Target("rehab_envs/plants/uhp.py", ("sea_loop", "_motor_friction"),
+    Target("rehab_envs/plants/uhp/kernels.py", ("sea_loop", "_motor_friction"),
            ("tests/test_mutants_plants.py", "tests/test_uhp.py"), max_mutants=4),
     # eqs 28-54: pantograph (four-bar, element terms, A/B, joint-space model)
-    Target("rehab_envs/plants/uhp.py",
+    Target("rehab_envs/plants/uhp/pantograph.py",
            ("fourbar", "_elements", "_element_terms", "_ab", "_panto", "joint_space_model"),
            ("tests/test_mutants_plants.py", "tests/test_uhp.py"), max_mutants=8),
     # force / position estimators from the spring encoders
-    Target("rehab_envs/plants/uhp.py", ("estimate_ptr", "estimate_ftr", "_spring_n_grad"),
+    Target("rehab_envs/plants/uhp/estimators.py",
+           ("estimate_ptr", "estimate_ftr", "_spring_n_grad"),
            ("tests/test_mutants_plants.py", "tests/test_uhp.py"), max_mutants=4),
 )
 
