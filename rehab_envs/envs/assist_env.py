@@ -374,6 +374,17 @@ class AssistEnv(gym.Env):
         return np.clip(a, self._lo, self._hi)
 
     def step(self, action):
+        n, noise, log, clipped = self._begin_step(action)
+        if self.backend == "analytic":
+            s, F_prev, done = self._run_analytic(n, noise, log)
+        else:
+            s, F_prev, done = self._run_mujoco(n, noise, log)
+        return self._end_step(s, F_prev, done, n, clipped)
+
+    # step() in three pieces, so that the vector env (rehab_envs/envs/vector.py) can run the
+    # middle one, the compiled loop, for all its instances in one call
+    def _begin_step(self, action):
+        """Check and apply the action; the substep count, noise and log rows of this step."""
         if self._s is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
@@ -393,13 +404,13 @@ class AssistEnv(gym.Env):
         n = min(self.n_substeps, max(1, int(round((self.task.duration_s - self._t) / self.dt_s))))
         noise = (self.np_random.standard_normal((n, self._n_noise)) if self._n_noise
                  else np.zeros((n, 0)))
-        log = self._log[:n]
-        if self.backend == "analytic":
-            s, F_prev, done = self._run_analytic(n, noise, log)
-        else:
-            s, F_prev, done = self._run_mujoco(n, noise, log)
+        return n, noise, self._log[:n], clipped
+
+    def _end_step(self, s, F_prev, done, n, clipped):
+        """Everything after the loop ran ``done`` of ``n`` substeps: state, metrics, reward,
+        observation and info of the step."""
         blown = done < n or not np.all(np.isfinite(s))
-        log = log[:done]
+        log = self._log[:done]
         blk = self.layout.split(log)
         self._s, self._F_prev = s, F_prev
         self._t += done * self.dt_s
