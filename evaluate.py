@@ -98,8 +98,8 @@ def evaluate_run(run_dir: Path, out_dir: Path, episodes: int | None = None,
     names = {c.label: c.name for c in comp.candidates}
     key = [c.label for c in comp.candidates if c.kind not in ("constant",)]
     plant = getattr(env.unwrapped, "plant", None)
-    coords = (tuple(getattr(plant, "coord_names", ("coordinate 1", "coordinate 2"))),
-              str(getattr(plant, "coord_unit", "")))
+    coords = ((tuple(plant.coord_names), str(plant.coord_unit)) if plant is not None
+              else (("coordinate 1", "coordinate 2"), ""))
     figs = F.make_plots(out_dir, rows, traces, names, cfg, coords, labels=key)
     err_key = next((c for c in R.metric_columns(rows) if c.startswith("rms_error_")), None)
     if err_key and any("patient_work_share" in r for r in rows):

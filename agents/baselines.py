@@ -256,8 +256,6 @@ def _field_slices(env) -> dict[str, slice]:
 def adaptive_available(env) -> str | None:
     """``None`` if :class:`AdaptivePolicy` can run on ``env``, else why not."""
     u = env.unwrapped
-    if not hasattr(u.controller, "assist_more_help"):
-        return "the controller declares no assist_more_help direction"
     if not hasattr(u, "observation_fields") or not hasattr(u, "error_tolerance"):
         return "the env has no observation_fields() / error_tolerance"
     names = {n for n, _, _ in u.observation_fields()}

@@ -15,14 +15,15 @@ def closed_loop(plant, ctrl, task, T, assist=None, f_h=None, ref_offset=None, mo
     k = plant.kernels
     p = plant.param_array()
     mp = plant.model_param_array() if model_p is None else model_p
-    cp = ctrl.param_array(plant)
+    bound = ctrl.bind(plant)
+    cp = bound.params.copy()
     m = plant.dim
     x0, v0 = task.start()
     s = plant.initial_state(x0, v0)
-    mem = ctrl.initial_memory(plant, s)
+    mem = bound.initial_memory(s)
     if ref_offset is not None:
         mem[:m] += ref_offset
-    a = ctrl.assist_default.copy() if assist is None else np.asarray(assist, float)
+    a = bound.assist_default.copy() if assist is None else np.asarray(assist, float)
     fh = np.zeros(m) if f_h is None else np.asarray(f_h, float)
     tp = task.param_array()
     noise = np.zeros(plant.n_sensor_noise)
@@ -66,14 +67,17 @@ def test_dimension_dependent_attributes_need_the_plant():
     c = AANController()
     with pytest.raises(AttributeError, match="bind"):
         c.assist_names
-    c.param_array(NTUHArm())
+    c.param_array(NTUHArm())                 # pure: binds nothing
+    with pytest.raises(AttributeError, match="bind"):
+        c.assist_names
+    from rehab_envs.core.components import Controller
+    assert isinstance(c, Controller)
+    c = c.bind(NTUHArm())
     assert c.assist_names == ("K_g[0]", "K_g[1]", "K_g[2]", "K_g[3]", "assist_weight")
     assert len(c.diag_names) == 5 * 4 + 2
     assert "k_s[3]" in c.diag_names and "theta_ref[0]" in c.diag_names
     np.testing.assert_array_equal(c.assist_low, [0, 0, 0, 0, 0])
     np.testing.assert_array_equal(c.assist_high, [3, 3, 3, 3, 1])
-    from rehab_envs.core.components import Controller
-    assert isinstance(c, Controller)
 
 
 def _kernel_call(m, x, xd, des, assist, switch, fmeas=None, rng=None):
@@ -82,6 +86,8 @@ def _kernel_call(m, x, xd, des, assist, switch, fmeas=None, rng=None):
     class _P:
         dim = m
         coord_unit = "rad"
+        measured_force_includes_gravity = False
+        viscous_friction = 0.0
     cp = c.param_array(_P())
     D = np.eye(m) * 0.3
     mem = np.concatenate([x, xd])
@@ -126,6 +132,8 @@ def test_reference_lyapunov_eqs_26_to_30():
     class _P:
         dim = m
         coord_unit = "rad"
+        measured_force_includes_gravity = False
+        viscous_friction = 0.0
     cp = c.param_array(_P())
     x0, _ = task.start()
     mem = np.concatenate([x0 + [0.2, -0.1, 0.3, -0.25], [0.1, 0.0, -0.2, 0.3]])
@@ -157,9 +165,9 @@ def test_gravity_compensation_and_amplification_in_the_reference():
     s = np.array([0.0, -0.3, 0.2, 0.8, 0, 0, 0, 0])
     fh = np.array([0.5, -1.0, 0.3, 0.4])
     for mode in ("active", "assistive"):
-        c = AANController(mode=mode)
-        cp = c.param_array(plant)
-        mem = c.initial_memory(plant, s)
+        c = AANController(mode=mode).bind(plant)
+        cp = c.params.copy()
+        mem = c.initial_memory(s)
         x, xd, D, C, G = k.model(s, plant.model_param_array())
         f_meas = k.measure(s, fh, p, np.zeros(12))
         F, diag = c.control(0.0, x, xd, D, C, G, np.zeros((4, 0)), np.zeros(12), f_meas,
@@ -272,6 +280,8 @@ def _random_call(c, m, assist, seed):
     class _P:
         dim = m
         coord_unit = "m"
+        measured_force_includes_gravity = False
+        viscous_friction = 0.0
     cp = c.param_array(_P())
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(m, m))

@@ -127,7 +127,7 @@ def test_registered_kwargs_of_another_component_are_not_passed_on():
 
 def test_user_kwargs_merge_into_the_registered_defaults():
     env = gym.make(CT, controller_kwargs={"kp": 500.0})          # issue: dropped scale_feedforward
-    assert env.unwrapped.controller.scale_feedforward is True
+    assert env.unwrapped.controller.controller.scale_feedforward is True
     env = gym.make("rehab_envs/UHPCT-v0", task_kwargs={"radius_m": 0.05})   # kept centre_m
     assert env.unwrapped.task.centre_m == (0.0, 0.0) and env.unwrapped.task.radius_m == 0.05
 

@@ -23,6 +23,8 @@ D_INV = np.array([[1.0, -1.0], [-1.0, 2.0]])
 class _Plant:
     dim = M
     coord_unit = "rad"
+    measured_force_includes_gravity = False
+    viscous_friction = 0.0
 
 
 def _call(cp, x, xd, C, G, des, f_meas, assist, mem):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.components import PlantKernels
+from rehab_envs.core.components import Plant, PlantKernels, Task
 from rehab_envs.core.kernel import LogLayout, run_substeps
 
 MASS_KG = 2.0
@@ -56,7 +56,7 @@ def pm_human_jacobian(s, p):
     return np.eye(s.shape[0] // 2)
 
 
-class PointMass:
+class PointMass(Plant):
     """m-D point mass in metres (or radians with ``unit='rad'``)."""
 
     n_sensor_noise = 0
@@ -99,7 +99,7 @@ def circle_des(t, p):
     return out
 
 
-class Circle:
+class Circle(Task):
     name = "circle"
     desired = staticmethod(circle_des)
 

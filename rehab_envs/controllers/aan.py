@@ -71,6 +71,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.components import Assistance, Controller
 from rehab_envs.core.linalg import mv, solve
 
 SWITCH_CODES = {"paper": 0.0, "desired": 1.0, "off": 2.0}
@@ -192,7 +193,7 @@ def mode_preset(mode: str, m: int) -> tuple[np.ndarray, str]:
     raise ValueError(f"AANController: unknown mode {mode!r}; allowed: {list(MODES)}")
 
 
-class AANController:
+class AANController(Controller):
     """Chen et al.'s gain-switching AAN controller behind the Controller API.
 
     ``assist = [K_g per coordinate, assist weight w]``; ``mode`` picks the Table III preset
@@ -249,57 +250,96 @@ class AANController:
             if not (lo <= kg <= hi):
                 raise ValueError(f"AANController: mode {mode!r} sets K_g = {kg:g}, outside "
                                  f"kg_range {kg_range}")
-        self._m = None
+        self.dim = None
         if dim is not None:
             if int(dim) != dim or dim < 1:
                 raise ValueError(f"AANController: dim must be a positive integer, got {dim}")
-            self._bind(int(dim))
+            self.dim = int(dim)
 
-    # the Controller API's per-plant attributes are fixed once the dimension is known
-    def _bind(self, m: int):
-        self._m = m
+    # -- the Controller API's plant-dependent parts (the dimension m) --
+    def _m(self, plant) -> int:
+        m = int(plant.dim)
+        if self.dim is not None and m != self.dim:
+            raise ValueError(f"AANController: built for dim={self.dim}, plant {plant.name!r} "
+                             f"has dimension {m}")
+        return m
+
+    def _assistance(self, m: int) -> Assistance:
         k = 1 if self.shared_gain else m             # K_g entries in the action
-        self.assist_names = (("K_g",) if self.shared_gain else
-                             tuple(f"K_g[{i}]" for i in range(m))) + ("assist_weight",)
-        self.assist_units = ("1",) * (k + 1)
-        self.assist_more_help = (1.0,) * (k + 1)   # larger K_g and weight: more help
-        self.assist_low = np.concatenate([np.full(k, self.kg_range[0]), [0.0]])
-        self.assist_high = np.concatenate([np.full(k, self.kg_range[1]), [1.0]])
+        names = (("K_g",) if self.shared_gain else
+                 tuple(f"K_g[{i}]" for i in range(m))) + ("assist_weight",)
         preset = mode_preset(self.mode, m)[0]
-        self.assist_default = preset[[0, m]] if self.shared_gain else preset
-        self.diag_names = (tuple(f"k_s[{i}]" for i in range(m))
-                           + tuple(f"theta_ref[{i}]" for i in range(m))
-                           + tuple(f"theta_ref_dot[{i}]" for i in range(m))
-                           + tuple(f"tau_a[{i}]" for i in range(m))
-                           + tuple(f"s_r[{i}]" for i in range(m)) + ("V_a", "V_r"))
+        return Assistance(names=names, units=("1",) * (k + 1),
+                          low=np.concatenate([np.full(k, self.kg_range[0]), [0.0]]),
+                          high=np.concatenate([np.full(k, self.kg_range[1]), [1.0]]),
+                          default=preset[[0, m]] if self.shared_gain else preset,
+                          more_help=np.ones(k + 1))   # larger K_g and weight: more help
 
-    def bind(self, plant) -> "AANController":
-        """Fix the dimension-dependent attributes for ``plant`` (done by param_array too)."""
-        self._bind(plant.dim)
-        return self
+    @staticmethod
+    def _diag_names(m: int) -> tuple[str, ...]:
+        return (tuple(f"k_s[{i}]" for i in range(m))
+                + tuple(f"theta_ref[{i}]" for i in range(m))
+                + tuple(f"theta_ref_dot[{i}]" for i in range(m))
+                + tuple(f"tau_a[{i}]" for i in range(m))
+                + tuple(f"s_r[{i}]" for i in range(m)) + ("V_a", "V_r"))
 
-    def __getattr__(self, name):
-        if name in ("assist_names", "assist_units", "assist_more_help", "assist_low", "assist_high",
-                    "assist_default", "diag_names"):
-            raise AttributeError(f"AANController.{name} depends on the plant's dimension: "
-                                 "call bind(plant) or param_array(plant) first")
-        raise AttributeError(name)
+    def assistance(self, plant) -> Assistance:
+        return self._assistance(self._m(plant))
+
+    def diag_names_for(self, plant) -> tuple[str, ...]:
+        return self._diag_names(self._m(plant))
+
+    # Without a plant the assistance space and diag names exist only for a controller built
+    # with ``dim=``; otherwise use ``bind(plant)`` (the env and the baselines do).
+    def _fixed(self) -> Assistance:
+        if self.dim is None:
+            raise AttributeError("AANController: the assistance space and diag names depend "
+                                 "on the plant's dimension: use bind(plant), or pass dim=")
+        return self._assistance(self.dim)
+
+    @property
+    def assist_names(self) -> tuple[str, ...]:
+        return self._fixed().names
+
+    @property
+    def assist_units(self) -> tuple[str, ...]:
+        return self._fixed().units
+
+    @property
+    def assist_low(self) -> np.ndarray:
+        return self._fixed().low
+
+    @property
+    def assist_high(self) -> np.ndarray:
+        return self._fixed().high
+
+    @property
+    def assist_default(self) -> np.ndarray:
+        return self._fixed().default
+
+    @property
+    def assist_more_help(self) -> np.ndarray:
+        return self._fixed().more_help
+
+    @property
+    def diag_names(self) -> tuple[str, ...]:
+        self._fixed()
+        return self._diag_names(self.dim)
 
     def switch_law(self) -> str:
         return self.switch if self.switch is not None else mode_preset(self.mode, 1)[1]
 
     def param_array(self, plant) -> np.ndarray:
-        m = plant.dim
-        self._bind(m)
-        rad = getattr(plant, "coord_unit", "rad") == "rad"
+        m = self._m(plant)
+        rad = plant.coord_unit == "rad"
         rho = self.rho if self.rho is not None else (50.0 if rad else 5.0)
         phi = self.phi if self.phi is not None else (0.1 if rad else 0.01)
         if self.ref_viscous is not None:
             b = self.ref_viscous
         else:
-            b = getattr(plant, "viscous_friction", 0.0)
+            b = plant.viscous_friction
         vec = [np.broadcast_to(np.asarray(v, float), (m,)) for v in (self.m_a, rho, phi, b)]
-        gc = 1.0 if getattr(plant, "measured_force_includes_gravity", False) else 0.0
+        gc = 1.0 if plant.measured_force_includes_gravity else 0.0
         head = [float(m), self.lam, SWITCH_CODES[self.switch_law()], gc]
         tail = [1.0 if self.coupling == "consistent" else 0.0,
                 1.0 if self.shared_gain else 0.0, self.omega_a]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.components import Assistance, Controller
 from rehab_envs.core.linalg import lambda_max_sym, mv
 
 
@@ -55,7 +56,7 @@ def ct_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
     return F, diag
 
 
-class ComputedTorque:
+class ComputedTorque(Controller):
     """Peng's PD computed-torque controller behind the Controller API.
 
     ``kp``/``kd`` default to the paper's 500 and 150 (per coordinate, 1/s² and 1/s).
@@ -69,6 +70,7 @@ class ComputedTorque:
     assist_units = ("1",)
     assist_more_help = (1.0,)   # a larger gain is more help (used by adaptive baselines)
     diag_names = ("error_norm", "gain", "stiffness_n_per_m")
+    stiffness_diag = "stiffness_n_per_m"   # checked against the plant's impedance limit
 
     def __init__(self, kp: float | list = 500.0, kd: float | list = 150.0,
                  scale_feedforward: bool = False, gain_range: tuple[float, float] = (0.0, 1.0)):
@@ -92,3 +94,10 @@ class ComputedTorque:
 
     def initial_memory(self, plant, s0) -> np.ndarray:
         return np.zeros(0)
+
+    def assistance(self, plant) -> Assistance:
+        return Assistance(self.assist_names, self.assist_units, self.assist_low,
+                          self.assist_high, self.assist_default, self.assist_more_help)
+
+    def diag_names_for(self, plant) -> tuple[str, ...]:
+        return self.diag_names

@@ -97,6 +97,7 @@ import math
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.components import Assistance, Controller
 from rehab_envs.core.linalg import mtv, mv
 from rehab_envs.metrics import unit_suffix
 
@@ -455,7 +456,7 @@ PRESETS = {
 }
 
 
-class RegionController:
+class RegionController(Controller):
     """Zhang & Cheah's region controller behind the Controller API.
 
     ``preset`` picks the paper's parameter set ("simulation" §V-A, default, or "experiment"
@@ -483,6 +484,7 @@ class RegionController:
     control = staticmethod(region_control)
     reference = staticmethod(region_reference)
     diag_names = DIAG_NAMES
+    safety_diag = "safety"   # entering the safety-stop region is a safety event
 
     def __init__(self, preset: str = "simulation", adjust_width: bool = False,
                  a_h_max_m: float = 0.1, x_i=None, interaction: bool = True,
@@ -548,7 +550,7 @@ class RegionController:
             self.assist_more_help = (-1.0,)   # a narrower human-dominant region is more help
 
     # -- episode metrics (AssistEnv hooks; docs/architecture.md) --
-    def summarise_diag(self, blk: dict, assist) -> dict[str, float]:
+    def summarise_diag(self, bound, blk: dict, assist) -> dict[str, float]:
         """Additive sums over one block of log rows (``blk`` = LogLayout.split of the log)."""
         d = blk["cdiag"]
         reg = d[:, DIAG_NAMES.index("region")]
@@ -559,10 +561,10 @@ class RegionController:
                 "sum_e_v2": float(np.sum(e_v ** 2)),
                 "safety_stop_events": float(np.sum(d[:, DIAG_NAMES.index("safety")]))}
 
-    def finalise_diag(self, sums: dict, n: int, dt: float) -> dict[str, float]:
+    def finalise_diag(self, bound, sums: dict, n: int, dt: float) -> dict[str, float]:
         """Episode summary: Zhang & Cheah's RMS e_r, e_v (Table I), time per region, events."""
         n = max(int(n), 1)
-        u = unit_suffix(getattr(self, "_coord_unit", "m"))
+        u = unit_suffix(bound.plant.coord_unit)
         return {f"rms_region_error_{u}": math.sqrt(sums.get("sum_e_r2", 0.0) / n),
                 f"rms_velocity_error_{u}_per_s": math.sqrt(sums.get("sum_e_v2", 0.0) / n),
                 "time_frac_human_dominant": sums.get("n_hdr", 0.0) / n,
@@ -577,14 +579,11 @@ class RegionController:
                             c["a_h_m"] if a_h is None else a_h, c["p"], c["kp_length_unit_m"])
 
     def _n_theta(self, plant) -> int:
-        return len(plant.theta()) if hasattr(plant, "theta") else 0
+        return len(plant.theta())
 
     def param_array(self, plant) -> np.ndarray:
         m = plant.dim
         c = self.cfg
-        self._coord_unit = plant.coord_unit   # names the episode metrics' units
-        if not self.adjust_width:
-            self.assist_units = (plant.coord_unit,)   # a_h in rad on a joint-space plant
         nth = self._n_theta(plant)
         Ks = np.broadcast_to(np.asarray(c["K_s"], float), (m,))
         xi = np.zeros(m) if self.x_i is None else np.asarray(self.x_i, float)
@@ -600,6 +599,15 @@ class RegionController:
                 c["sigma"], c["w_s"], c["kp_length_unit_m"], self.modifier_damping,
                 1.0 if self.interaction else 0.0, nth, *self.band_caps, self.hdr_speed_weight]
         return np.concatenate([np.array(head, float), Ks, xi, L])
+
+    def assistance(self, plant) -> Assistance:
+        # a_h is a length in the plant's coordinates: rad on a joint-space plant
+        units = self.assist_units if self.adjust_width else (plant.coord_unit,)
+        return Assistance(self.assist_names, units, self.assist_low, self.assist_high,
+                          self.assist_default, self.assist_more_help)
+
+    def diag_names_for(self, plant) -> tuple[str, ...]:
+        return DIAG_NAMES
 
     def initial_memory(self, plant, s0) -> np.ndarray:
         nth = self._n_theta(plant)

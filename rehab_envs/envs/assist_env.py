@@ -47,6 +47,7 @@ import gymnasium as gym
 import numpy as np
 
 from rehab_envs import registry
+from rehab_envs.core.components import Controller, Plant, Task
 from rehab_envs.core.kernel import LogLayout, make_runner
 from rehab_envs.metrics import EpisodeAccumulator
 from rehab_envs.patients import make_patient
@@ -110,8 +111,9 @@ def _with_background(xml: str) -> str:
     return xml[:head_end] + "<asset>" + sky + "</asset>" + xml[head_end:]
 
 
-def _build(table: dict, spec, what: str, kwargs: dict | None):
-    """A component from a registry name (with kwargs) or an already-built object."""
+def _build(table: dict, spec, what: str, kwargs: dict | None, base: type):
+    """A component from a registry name (with kwargs) or an already-built object, which
+    must subclass ``base`` (the contract of :mod:`rehab_envs.core.components`)."""
     if isinstance(spec, str):
         cls = registry.load(table, spec, what)
         try:
@@ -120,6 +122,9 @@ def _build(table: dict, spec, what: str, kwargs: dict | None):
             raise ValueError(f"{what} {spec!r}: {exc}") from None
     if kwargs:
         raise ValueError(f"{what}_kwargs given but {what} is an object, not a name")
+    if not isinstance(spec, base):
+        raise TypeError(f"{what} must be a registry name or a {base.__module__}.{base.__name__} "
+                        f"object, got {type(spec).__name__}")
     return spec
 
 
@@ -202,11 +207,13 @@ class AssistEnv(gym.Env):
             raise ValueError(f"action_period_s ({action_period_s}) must be a whole multiple "
                              f"of dt_s ({dt_s})")
         action_period_s = round(n_sub) * dt_s
-        self.plant = _build(registry.PLANTS, plant, "plant", plant_kwargs)
-        self.controller = _build(registry.CONTROLLERS, controller, "controller", controller_kwargs)
-        self.task = _build(registry.TASKS, task, "task", task_kwargs)
+        self.plant = _build(registry.PLANTS, plant, "plant", plant_kwargs, Plant)
+        self.plant.check()
+        controller = _build(registry.CONTROLLERS, controller, "controller", controller_kwargs,
+                            Controller)
+        self.task = _build(registry.TASKS, task, "task", task_kwargs, Task)
         self.patient = make_patient(patient)
-        plant_dt = getattr(getattr(self.plant, "params", None), "dt_s", None)
+        plant_dt = self.plant.actuator_dt_s
         if plant_dt is not None and abs(plant_dt - dt_s) > 1e-12:
             raise ValueError(f"plant {self.plant.name!r} integrates its actuators with "
                              f"dt_s = {plant_dt} s but the env steps with dt_s = {dt_s} s; "
@@ -214,8 +221,7 @@ class AssistEnv(gym.Env):
         if self.task.dim != self.plant.dim:
             raise ValueError(f"task {self.task.name!r} has dimension {self.task.dim}, plant "
                              f"{self.plant.name!r} has {self.plant.dim}")
-        if hasattr(self.task, "check_workspace"):
-            self.task.check_workspace(self.plant)
+        self.task.check_workspace(self.plant)
         self.backend = backend
         self.dt_s = float(dt_s)
         self.action_period_s = float(action_period_s)
@@ -233,7 +239,9 @@ class AssistEnv(gym.Env):
             self._model_p = self.plant.model_param_array(**(model_variant or {}))
         except TypeError as exc:
             raise ValueError(f"model_variant: {exc}") from None
-        self._ctrl_p = self.controller.param_array(self.plant)
+        # the controller bound to this plant (parameters, assistance space, diag roles), once
+        self.controller = controller.bind(self.plant)
+        self._ctrl_p = self.controller.params.copy()   # writable: the loop's argument type
         self._task_p = self.task.param_array()
         self._n_pnoise = int(self.patient.n_noise)
         self._n_noise = self._n_pnoise + int(self.plant.n_sensor_noise)
@@ -246,8 +254,7 @@ class AssistEnv(gym.Env):
         self._cap = float(np.linalg.norm(self.plant.human_capacity))
         # the patient's *own* work: a patient that reports its voluntary power (without
         # tremor and spastic reflex) is rewarded for that, otherwise for f_hᵀẋ
-        names = tuple(self.patient.diag_names)
-        self._vol_col = names.index("voluntary_power_w") if "voluntary_power_w" in names else None
+        self._vol_col = self.patient.voluntary_power_index()
 
         self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), dtype=np.float32)
         n_obs = sum(size for _, size, _ in self.observation_fields())
@@ -264,8 +271,7 @@ class AssistEnv(gym.Env):
         k = self.plant.kernels
         return make_runner(self.task.desired, k.observe, k.model, k.regressor, k.actuate,
                            k.deriv, k.measure, self.controller.control, self.patient.force,
-                           getattr(self.controller, "reference", None),
-                           human_jacobian=k.human_jacobian)
+                           self.controller.reference, human_jacobian=k.human_jacobian)
 
     # -- pickling and copying: the generated loop (a module), MuJoCo's model/data and the GL
     # renderer are rebuilt on load; the episode state (plant state, memories, accumulators,
@@ -336,7 +342,7 @@ class AssistEnv(gym.Env):
             np.random.default_rng(self.patient_seed), self.plant, self.task)
         x0, xd0 = self.task.start()
         self._s = self.plant.initial_state(x0, xd0)
-        self._ctrl_mem = self.controller.initial_memory(self.plant, self._s)
+        self._ctrl_mem = self.controller.initial_memory(self._s)
         self._t = 0.0
         self._F_prev = np.zeros(self.plant.dim)
         self._assist = self._initial_assist(options.get("assist"))
@@ -346,9 +352,10 @@ class AssistEnv(gym.Env):
         self._done = False
         self._n_steps = 0
         self._tv = 0.0
-        # controller-specific episode metrics (e.g. time per region): an optional pair of
-        # hooks, summarise_diag(block, assist) -> additive sums, finalise_diag(sums, n, dt)
-        self._diag_sums = {} if hasattr(self.controller, "summarise_diag") else None
+        # controller-specific episode metrics (e.g. time per region): the controller's hooks
+        # summarise_diag(block, assist) -> additive sums, finalise_diag(sums, n, dt) (no-op
+        # by default)
+        self._diag_sums = {}
         if self.backend == "mujoco":
             self._mujoco_reset()
         info = {"patient": pinfo, "patient_seed": self.patient_seed}
@@ -425,7 +432,7 @@ class AssistEnv(gym.Env):
         if self._vol_col is not None:
             pv = blk["pdiag"][:, self._vol_col]
             stats["patient_pos_power"] = float(np.clip(pv, 0.0, None).mean()) if done else 0.0
-        if self._diag_sums is not None and done:
+        if done:
             for key, v in self.controller.summarise_diag(blk, self._assist).items():
                 self._diag_sums[key] = self._diag_sums.get(key, 0.0) + v
         self._last = stats
@@ -472,8 +479,7 @@ class AssistEnv(gym.Env):
         # total variation of the assistance (normalised to its range, mean over the
         # parameters) per second: how much the level moves; 0 for a constant setting
         em["assist_tv_per_s"] = self._tv / max(self._t, 1e-9)
-        if self._diag_sums is not None:
-            em.update(self.controller.finalise_diag(self._diag_sums, self._acc.n, self.dt_s))
+        em.update(self.controller.finalise_diag(self._diag_sums, self._acc.n, self.dt_s))
         return em
 
     # -- pieces ---------------------------------------------------------------------------
@@ -513,26 +519,26 @@ class AssistEnv(gym.Env):
     def _safety_events(self, blk) -> int:
         """1 ms steps with a safety event in this block.
 
-        Counted: a controller diag named ``safety`` (e.g. entering the safety-stop region);
-        for plants with ``safety_force_limit``, the patient's force or the controller's
-        commanded force above it (the plant enforces the limit on the latter); for plants with
-        ``impedance_limit_n_per_m``, a rendered stiffness (controller diag
-        ``stiffness_n_per_m``) above it.
+        Counted: the controller's declared safety diag above 0.5 (``safety_diag``, e.g.
+        entering the safety-stop region); for plants with ``safety_force_limit``, the patient's
+        force or the controller's commanded force above it (the plant enforces the limit on the
+        latter); for plants with ``impedance_limit_n_per_m``, the controller's declared
+        rendered stiffness (``stiffness_diag``) above it.
         """
         n = blk["t"].shape[0]
         if n == 0:
             return 0
         flag = np.zeros(n, dtype=bool)
-        names = self.controller.diag_names
-        if "safety" in names:
-            flag |= blk["cdiag"][:, names.index("safety")] > 0.5
-        limit = getattr(self.plant, "safety_force_limit", None)
+        c = self.controller
+        if c.safety_index is not None:
+            flag |= blk["cdiag"][:, c.safety_index] > 0.5
+        limit = self.plant.safety_force_limit
         if limit is not None:
             flag |= np.linalg.norm(blk["f_h"], axis=1) > limit
             flag |= np.linalg.norm(blk["F_cmd"], axis=1) > limit
-        k_lim = getattr(self.plant, "impedance_limit_n_per_m", None)
-        if k_lim is not None and "stiffness_n_per_m" in names:
-            flag |= blk["cdiag"][:, names.index("stiffness_n_per_m")] > k_lim
+        k_lim = self.plant.impedance_limit_n_per_m
+        if k_lim is not None and c.stiffness_index is not None:
+            flag |= blk["cdiag"][:, c.stiffness_index] > k_lim
         return int(np.count_nonzero(flag))
 
     def _reward_terms(self, stats, safety) -> dict[str, float]:
@@ -549,7 +555,7 @@ class AssistEnv(gym.Env):
         m = self.plant.dim
         des = self.task.desired(self._t, self._task_p)
         x, xd = self.plant.kernels.observe(self._s, self._plant_p)
-        T = getattr(self.task, "period_s", self.task.duration_s)
+        T = self.task.phase_period_s
         ph = 2.0 * np.pi * self._t / T
         a_norm = 2.0 * (self._assist - self._lo) / (self._hi - self._lo) - 1.0
         obs = np.concatenate([des[:m] - x, des[m:2 * m] - xd, des[m:2 * m], self._f_meas, a_norm,
@@ -647,7 +653,7 @@ class AssistEnv(gym.Env):
         tasks), sampled over one task period."""
         import mujoco
         m = self.plant.dim
-        T = getattr(self.task, "period_s", self.task.duration_s)
+        T = self.task.phase_period_s
         pts = []
         for t in np.linspace(0.0, min(T, self.task.duration_s), n):
             des = self.task.desired(t, self._task_p)[:m]

@@ -191,7 +191,7 @@ def help_level(env, assist) -> np.ndarray:
     c = env.unwrapped.controller
     lo, hi = np.asarray(c.assist_low, float), np.asarray(c.assist_high, float)
     level = (np.asarray(assist, float) - lo) / (hi - lo)
-    d = np.asarray(getattr(c, "assist_more_help", np.ones_like(lo)), float)
+    d = np.asarray(c.assist_more_help, float)
     return np.mean(np.where(d > 0, level, 1.0 - level), axis=-1)
 
 

@@ -2,7 +2,7 @@
 
 ``make_patient(spec)`` is the one entry point the env uses for ``patient=``:
 
-- a Patient object (anything with ``reset`` and ``force``) is used as is;
+- a :class:`~rehab_envs.core.components.Patient` object is used as is;
 - a string names a published profile (:data:`PUBLISHED`), a population in
   ``rehab_envs/patients/populations/`` (``"moderate"``), or a population YAML file path;
 - a :class:`PatientParams` is one fixed patient;
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from rehab_envs.core.components import Patient
 from rehab_envs.patients.impaired import ImpairedPatient
 from rehab_envs.patients.params import PatientParams
 from rehab_envs.patients.population import Population, available_populations, load_population
@@ -35,7 +36,7 @@ __all__ = ["make_patient", "PatientParams", "ImpairedPatient", "Population", "PU
 
 def make_patient(spec):
     """A patient object from a name, a parameter dict/object, or a Patient object."""
-    if hasattr(spec, "reset") and hasattr(spec, "force"):
+    if isinstance(spec, Patient):
         return spec
     if isinstance(spec, PatientParams):
         return ImpairedPatient(spec)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.components import Patient
 from rehab_envs.core.linalg import mtv, solve
 from rehab_envs.patients import layout as L
 from rehab_envs.patients.fatigue import L_D_PER_S, L_R_PER_S, REST_TARGET_LOAD, three_cc_r_1d
@@ -180,7 +181,8 @@ def build(params: PatientParams, rng: np.random.Generator, plant, task):
     cap_h = np.asarray(plant.human_capacity, float).reshape(-1)
     # the voluntary limit acts at the patient's joints: the plant's joint capacities where it
     # models the arm (five-bar: shoulder, elbow in N·m), else the interaction-coordinate ones
-    cap_j = np.asarray(getattr(plant, "human_joint_capacity", cap_h), float).reshape(-1)
+    cap_j = cap_h if plant.human_joint_capacity is None else \
+        np.asarray(plant.human_joint_capacity, float).reshape(-1)
     for name, cap in (("human_capacity", cap_h), ("human_joint_capacity", cap_j)):
         if cap.shape != (m,) or not np.all(np.isfinite(cap)) or np.any(cap < 0):
             raise ValueError(f"patient: plant '{plant.name}' {name} must be {m} finite "
@@ -228,12 +230,13 @@ def build(params: PatientParams, rng: np.random.Generator, plant, task):
     return p, mem, info
 
 
-class ImpairedPatient:
+class ImpairedPatient(Patient):
     """A fixed patient (one :class:`PatientParams`) behind the Patient protocol."""
 
     force = staticmethod(impaired_force)
     n_noise = L.N_NOISE
     diag_names = L.DIAG_NAMES
+    voluntary_power_diag = "voluntary_power_w"
 
     def __init__(self, params: PatientParams | None = None, name: str = "custom"):
         self.params = params if params is not None else PatientParams()

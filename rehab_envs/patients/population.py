@@ -29,6 +29,7 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
+from rehab_envs.core.components import Patient
 from rehab_envs.patients.impaired import build, impaired_force
 from rehab_envs.patients import layout as L
 from rehab_envs.patients.params import FIELDS, PatientParams
@@ -140,7 +141,7 @@ def available_populations(directory: Path | None = None) -> list[str]:
     return sorted({p.stem for d in dirs if d.is_dir() for p in d.glob("*.yaml")})
 
 
-class Population:
+class Population(Patient):
     """A named distribution over patients, behind the Patient protocol.
 
     ``reset(rng, plant, task)`` samples one concrete patient from ``rng`` (the env passes
@@ -150,6 +151,7 @@ class Population:
 
     n_noise = L.N_NOISE
     diag_names = L.DIAG_NAMES
+    voluntary_power_diag = "voluntary_power_w"
     force = staticmethod(impaired_force)
 
     def __init__(self, name: str, dists: Mapping[str, Dist], description: str = "",

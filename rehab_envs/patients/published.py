@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.components import Patient
+
 
 @njit(cache=True)
 def peng_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
@@ -30,7 +32,7 @@ def constant_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
     return pat_p.copy(), np.empty(0)
 
 
-class PengDisturbance:
+class PengDisturbance(Patient):
     """Peng et al.'s perpendicular sinusoidal disturbance (peng eqs 27-28)."""
 
     name = "peng"
@@ -51,7 +53,7 @@ class PengDisturbance:
                                 "period_s": self.period_s}
 
 
-class ConstantForce:
+class ConstantForce(Patient):
     """A constant interaction force (Zhang & Cheah, zhang2015 §V-A)."""
 
     name = "constant"

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.components import PlantKernels, resolve_params
+from rehab_envs.core.components import Plant, PlantKernels, resolve_params
 
 
 @dataclass(frozen=True)
@@ -457,7 +457,7 @@ def link_kinetic_energy(X, Xd, p) -> float:
     return float(ke)
 
 
-class FiveBar:
+class FiveBar(Plant):
     """The five-bar + human-arm plant behind the :class:`~rehab_envs.core.components.Plant` API."""
 
     name = "five_bar"
@@ -482,9 +482,7 @@ class FiveBar:
         return self._p.copy()
 
     def model_param_array(self, exclude_human: bool = False, **variant) -> np.ndarray:
-        if variant:
-            raise ValueError(f"FiveBar.model_param_array: unknown variant {sorted(variant)}; "
-                             "allowed: exclude_human")
+        self._check_variant(variant, "exclude_human")
         return param_array(self.params, exclude_human=exclude_human)
 
     def theta(self, exclude_human: bool = False) -> np.ndarray:
@@ -504,10 +502,6 @@ class FiveBar:
     # -- MuJoCo backend --
     def mjcf(self) -> str:
         return five_bar_mjcf(self.params)
-
-    def mujoco_model(self):
-        import mujoco
-        return mujoco.MjModel.from_xml_string(self.mjcf())
 
     def mujoco_reset(self, model, data, s) -> None:
         import mujoco

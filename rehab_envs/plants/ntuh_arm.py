@@ -84,7 +84,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.components import PlantKernels, resolve_params
+from rehab_envs.core.components import Plant, PlantKernels, resolve_params
 from rehab_envs.core.linalg import solve
 
 DEG = np.pi / 180.0
@@ -818,7 +818,7 @@ def potential_energy(q, p) -> float:
     return float(p[P_G] * (p[P_UA] * c[0, 2] + p[P_FA] * c[1, 2]))
 
 
-class NTUHArm:
+class NTUHArm(Plant):
     """The NTUH-ARM + 4-DOF human arm behind the :class:`~rehab_envs.core.components.Plant` API."""
 
     name = "ntuh_arm"
@@ -851,9 +851,7 @@ class NTUHArm:
                           **variant) -> np.ndarray:
         """The controller's model: ``robot_reflected=False`` gives the paper's M_h alone,
         ``friction=True`` adds F_h + F_r to G, ``mass_scale`` scales the arm's inertia."""
-        if variant:
-            raise ValueError(f"NTUHArm.model_param_array: unknown variant {sorted(variant)}; "
-                             "allowed: robot_reflected, friction, mass_scale, exclude_human")
+        self._check_variant(variant, "robot_reflected, friction, mass_scale, exclude_human")
         if not (np.isfinite(mass_scale) and mass_scale >= 0):
             raise ValueError(f"NTUHArm.model_param_array: mass_scale must be >= 0, got {mass_scale}")
         return param_array(self.params, robot_reflected, friction, mass_scale, exclude_human)
@@ -880,10 +878,6 @@ class NTUHArm:
     # -- MuJoCo backend --
     def mjcf(self) -> str:
         return ntuh_arm_mjcf(self.params)
-
-    def mujoco_model(self):
-        import mujoco
-        return mujoco.MjModel.from_xml_string(self.mjcf())
 
     def mujoco_reset(self, model, data, s) -> None:
         import mujoco

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.components import PlantKernels, resolve_params
+from rehab_envs.core.components import Plant, PlantKernels, resolve_params
 from rehab_envs.core.linalg import mm, mtm, mtv, mv
 
 
@@ -547,7 +547,7 @@ def link_kinetic_energy(q, qd, params: RRRParams) -> float:
     return float(ke)
 
 
-class RRR:
+class RRR(Plant):
     """The RRR arm behind the :class:`~rehab_envs.core.components.Plant` API."""
 
     name = "rrr"
@@ -573,8 +573,7 @@ class RRR:
 
     def model_param_array(self, theta: np.ndarray | None = None, **variant) -> np.ndarray:
         """``model_p``: the true parameters, or with the dynamic parameters replaced by ``theta``."""
-        if variant:
-            raise ValueError(f"RRR.model_param_array: unknown variant {sorted(variant)}; allowed: theta")
+        self._check_variant(variant, "theta")
         return param_array(self.params, theta)
 
     def theta(self) -> np.ndarray:
@@ -608,10 +607,6 @@ class RRR:
     # -- MuJoCo backend --
     def mjcf(self) -> str:
         return rrr_mjcf(self.params)
-
-    def mujoco_model(self):
-        import mujoco
-        return mujoco.MjModel.from_xml_string(self.mjcf())
 
     def mujoco_reset(self, model, data, s) -> None:
         import mujoco

@@ -118,6 +118,7 @@ def simulate(plant, controller, task, pat_p, assist=None, model_p=None, duration
     x0, v0 = task.start()
     s = plant.initial_state(x0, v0)
     mem = controller.initial_memory(plant, s)
+    controller = controller.bind(plant)   # its assistance space and diag names on this plant
     n = int(round((duration_s or task.duration_s) / dt))
     lay = LogLayout(plant.dim, plant.n_u, len(controller.diag_names), 0)
     log = np.zeros((n, lay.width))

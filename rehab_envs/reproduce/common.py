@@ -77,21 +77,22 @@ def simulate(plant, controller, task, patient, assist, duration_s: float, dt_s: 
     from rehab_envs.core.kernel import LogLayout, make_runner
 
     k = plant.kernels
+    bound = controller.bind(plant)
     loop = make_runner(task.desired, k.observe, k.model, k.regressor, k.actuate, k.deriv,
-                       k.measure, controller.control, patient.force,
-                       getattr(controller, "reference", None), human_jacobian=k.human_jacobian)
+                       k.measure, bound.control, patient.force, bound.reference,
+                       human_jacobian=k.human_jacobian)
     rng = np.random.default_rng(seed)
     pat_p, pat_mem, _ = patient.reset(rng, plant, task)
     start = task.start()
     s = plant.initial_state(start[0] if x0 is None else x0, start[1] if xdot0 is None else xdot0)
     plant_p = plant.param_array()
     model_p = plant_p if model_p is None else model_p
-    ctrl_p = controller.param_array(plant)
-    mem = controller.initial_memory(plant, s)
+    ctrl_p = bound.params.copy()   # the loop's argument types: writable arrays
+    mem = bound.initial_memory(s)
     n = int(round(duration_s / dt_s))
     n_pn = int(patient.n_noise)
     noise = rng.standard_normal((n, n_pn + int(plant.n_sensor_noise)))
-    layout = LogLayout(plant.dim, plant.n_u, len(controller.diag_names), len(patient.diag_names))
+    layout = LogLayout(plant.dim, plant.n_u, len(bound.diag_names), len(patient.diag_names))
     log = np.zeros((n, layout.width))
     _, _, done = loop.run(s, 0.0, dt_s, n, np.asarray(assist, float), task.param_array(),
                           plant_p, model_p, ctrl_p, mem, pat_p, pat_mem, noise, n_pn,

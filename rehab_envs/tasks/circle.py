@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.components import Task
+
 
 @njit(cache=True)
 def circle_desired(t, p):
@@ -27,7 +29,7 @@ def circle_desired(t, p):
     return out
 
 
-class PengCircle:
+class PengCircle(Task):
     """The circle of eq 26, ``n_periods`` times round, starting at rest at ``start``.
 
     ``start="centre"`` is the paper's experiment; ``start="on_path"`` starts on the circle

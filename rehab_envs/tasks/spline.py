@@ -31,6 +31,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.components import Task
+
 DEG = np.pi / 180.0
 
 
@@ -87,7 +89,7 @@ def spline_desired(t, p):
     return out
 
 
-class ViaPointTrajectory:
+class ViaPointTrajectory(Task):
     """A cubic-spline joint trajectory through via points (eqs 12–18) as a Task.
 
     ``points`` (n × m, rad), ``times_s`` (n, strictly increasing, starting at 0),

@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.components import Task
+
 
 @njit(cache=True)
 def circle3d_desired(t, p):
@@ -74,7 +76,7 @@ def _check(task, plant, pts):
                          f"'{plant.name}' workspace, e.g. {np.round(bad[0], 4).tolist()} m")
 
 
-class ZhangCircle:
+class ZhangCircle(Task):
     """The 3-D circle of §V-A (one lap in ``period_s``; see module doc).
 
     ``start``: "on_path" (at rest at x_des(0), the natural episode start), "paper" (the
@@ -128,7 +130,7 @@ class ZhangCircle:
         _check(self, plant, np.vstack([self.path(), self.start()[0][None]]))
 
 
-class ZhangLine:
+class ZhangLine(Task):
     """The straight rest-to-rest quintic of the 2-DOF experiments (§V-B)."""
 
     name = "zhang_line"

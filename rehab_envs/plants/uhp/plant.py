@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rehab_envs.core.components import PlantKernels, resolve_params
+from rehab_envs.core.components import Plant, PlantKernels, resolve_params
 from rehab_envs.plants.uhp.params import (amplification, CONTACT_FORCE_LIMIT_N,
                                           CONTACT_IMPEDANCE_LIMIT_N_PER_M, param_array,
                                           UHPParams, WORKSPACE_RADIUS_M)
@@ -14,7 +14,7 @@ from rehab_envs.plants.uhp.kernels import (actuate, deriv, human_jacobian, measu
 from rehab_envs.plants.uhp.mjcf import uhp_mjcf
 
 
-class UHP:
+class UHP(Plant):
     """The Universal Haptic Pantograph (ARM mode) behind the Plant API (see module doc)."""
 
     name = "uhp"
@@ -45,14 +45,17 @@ class UHP:
                 raise ValueError(f"UHP: four-bar cannot close at d1={self.params.d1_m} m "
                                  "within the workspace")
 
+    @property
+    def actuator_dt_s(self) -> float:
+        """The SEA loop's implicit friction step integrates over ``params.dt_s``."""
+        return self.params.dt_s
+
     # -- Plant API --
     def param_array(self) -> np.ndarray:
         return self._p.copy()
 
     def model_param_array(self, mass_scale: float = 1.0, **variant) -> np.ndarray:
-        if variant:
-            raise ValueError(f"UHP.model_param_array: unknown variant {sorted(variant)}; "
-                             "allowed: mass_scale")
+        self._check_variant(variant, "mass_scale")
         if not (np.isfinite(mass_scale) and mass_scale >= 0):
             raise ValueError(f"UHP.model_param_array: mass_scale must be >= 0, got {mass_scale}")
         return param_array(self.params, mass_scale=mass_scale)
@@ -114,10 +117,6 @@ class UHP:
     # -- MuJoCo backend --
     def mjcf(self, timestep_s: float = 0.0005) -> str:
         return uhp_mjcf(self.params, timestep_s)
-
-    def mujoco_model(self):
-        import mujoco
-        return mujoco.MjModel.from_xml_string(self.mjcf())
 
     def _qpos_qvel(self, s):
         p = self._p
