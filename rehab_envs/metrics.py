@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.layout import LOG_M_BLOCK as _B
+
 UNIT_SUFFIX = {"m": "m", "rad": "rad", "N": "n", "N·m": "nm"}
 
 
@@ -55,9 +57,10 @@ def block_stats(log, m, tol):
     robot's assistive power (F_eff − Ĝ)ᵀẋ and force ‖F_eff − Ĝ‖ (gravity support left out).
     """
     out = np.zeros(_NSTAT)
-    ox, oxd, odes = 1, 1 + m, 1 + 2 * m
-    ofh = 1 + 5 * m
-    ofc, ofe, og = 1 + 7 * m, 1 + 8 * m, 1 + 9 * m
+    # column offsets from the one log declaration (core/layout.py): 1 (t) + block·m
+    ox, oxd, odes = 1 + _B.x * m, 1 + _B.xdot * m, 1 + _B.x_des * m
+    ofh = 1 + _B.f_h * m
+    ofc, ofe, og = 1 + _B.F_cmd * m, 1 + _B.F_eff * m, 1 + _B.G_model * m
     for k in range(log.shape[0]):
         e2 = 0.0
         ph = 0.0
@@ -148,7 +151,7 @@ class EpisodeAccumulator:
         self.assist_sum = a if self.assist_sum is None else self.assist_sum + a
         self.safety_events += int(safety_events)
         if n:
-            xd = log[:: self.dec, 1 + m:1 + 2 * m]
+            xd = log[:: self.dec, 1 + _B.xdot * m:1 + (_B.xdot + 1) * m]
             self.speed.append(np.sqrt(np.einsum("ij,ij->i", xd, xd)))
         k = max(n, 1)
         return {"rms_error": float(np.sqrt(st[_SQE] / k)), "over_tolerance": st[_OVER] / k,

@@ -98,15 +98,25 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Assistance, Controller
+from rehab_envs.core.layout import Entry, Layout
 from rehab_envs.core.linalg import mtv, mv
 from rehab_envs.metrics import unit_suffix
 
-# ---- ctrl_p layout --------------------------------------------------------------------
-# [0] m  [1] k1  [2] a (default)  [3] alpha  [4] p  [5] -ln u*  [6] h_t  [7] beta  [8] sigma
-# [9] w_s  [10] kp_length_unit_m  [11] modifier_damping  [12] interaction on  [13] n_theta
-# [14] band speed cap  [15] band acceleration cap  [16] H-DR speed-regulation weight λ_0
-# [17:17+m] K_s  [17+m:17+2m] x_i  [17+2m:17+2m+n_theta] L (diagonal)
-_CAPV, _CAPA, _LAM, _HDR = 14, 15, 16, 17
+# ---- ctrl_p layout: a header of scalars (declared once, core/layout.py), then
+# [_HDR:_HDR+m] K_s  [_HDR+m:_HDR+2m] x_i  [_HDR+2m:_HDR+2m+n_theta] L (diagonal)
+CTRL_HEAD = Layout((
+    Entry("m", 1, "1"), Entry("k1", 1, "N per length unit"), Entry("a", 1, "1/unit²", "default a"),
+    Entry("alpha", 1, "m/(N·s)"), Entry("p", 1, "units of k1"), Entry("neg_ln_u_star", 1, "1"),
+    Entry("h_t", 1, "m"), Entry("beta", 1, "rad"), Entry("sigma", 1, "rad"),
+    Entry("w_s", 1, "m/s"), Entry("kp_length_unit_m", 1, "m"),
+    Entry("modifier_damping", 1, "1", "ε of the saturated (I − A)⁻¹"),
+    Entry("interaction", 1, "0/1"), Entry("n_theta", 1, "1"),
+    Entry("band_speed_cap", 1, "coord/s"), Entry("band_accel_cap", 1, "coord/s²"),
+    Entry("hdr_speed_weight", 1, "1", "λ_0"),
+))
+_CAPV, _CAPA = CTRL_HEAD.offset("band_speed_cap"), CTRL_HEAD.offset("band_accel_cap")
+_LAM, _EPS = CTRL_HEAD.offset("hdr_speed_weight"), CTRL_HEAD.offset("modifier_damping")
+_HDR = CTRL_HEAD.size
 
 DIAG_NAMES = ("region", "e_r", "dx_norm", "ddx_norm", "k_p", "w", "det_modifier", "s_x_norm",
               "V_kinetic", "V_potential", "W_dissipation", "interaction_mode", "a_h", "a_r",
@@ -257,7 +267,7 @@ def _core(x, xd, des, assist, ctrl_p):
     m = x.shape[0]
     k1, alpha, lnu = ctrl_p[1], ctrl_p[3], ctrl_p[5]
     h_t = ctrl_p[6]
-    ell, eps = ctrl_p[10], ctrl_p[11]
+    ell, eps = ctrl_p[10], ctrl_p[_EPS]
     a_h = assist[0]
     a = assist[1] if assist.shape[0] > 1 else ctrl_p[2]
     a_r = ell * math.sqrt((a_h / ell) ** 2 + lnu / a)
@@ -383,7 +393,7 @@ def region_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
         up += u[i] * psi[i]
     # −(I − A)ᵀ ψ; in the band ‖A‖ = ‖u‖‖∇w‖ is capped at 1/(2ε) like the inverse (module doc)
     na = math.sqrt(uu_vv(u, v))
-    sat = 1.0 if na * 2.0 * ctrl_p[11] <= 1.0 else 1.0 / (2.0 * ctrl_p[11] * na)
+    sat = 1.0 if na * 2.0 * ctrl_p[_EPS] <= 1.0 else 1.0 / (2.0 * ctrl_p[_EPS] * na)
     F = -psi + (sat * up) * v
     for i in range(m):
         F[i] -= ctrl_p[_HDR + i] * sx[i]
@@ -595,10 +605,14 @@ class RegionController(Controller):
         if L.shape != (nth,):
             raise ValueError(f"RegionController: L must be a scalar or {nth} values for plant "
                              f"{plant.name}, got shape {L.shape}")
-        head = [m, c["k1"], c["a"], c["alpha"], c["p"], self._lnu, c["h_t"], c["beta"],
-                c["sigma"], c["w_s"], c["kp_length_unit_m"], self.modifier_damping,
-                1.0 if self.interaction else 0.0, nth, *self.band_caps, self.hdr_speed_weight]
-        return np.concatenate([np.array(head, float), Ks, xi, L])
+        head = CTRL_HEAD.pack(dict(
+            m=m, k1=c["k1"], a=c["a"], alpha=c["alpha"], p=c["p"], neg_ln_u_star=self._lnu,
+            h_t=c["h_t"], beta=c["beta"], sigma=c["sigma"], w_s=c["w_s"],
+            kp_length_unit_m=c["kp_length_unit_m"], modifier_damping=self.modifier_damping,
+            interaction=1.0 if self.interaction else 0.0, n_theta=nth,
+            band_speed_cap=self.band_caps[0], band_accel_cap=self.band_caps[1],
+            hdr_speed_weight=self.hdr_speed_weight))
+        return np.concatenate([head, Ks, xi, L])
 
     def assistance(self, plant) -> Assistance:
         # a_h is a length in the plant's coordinates: rad on a joint-space plant

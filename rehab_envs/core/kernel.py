@@ -59,53 +59,20 @@ package's sources, so an edit to any kernel yields a fresh module.
 """
 from __future__ import annotations
 
-import functools
 import hashlib
 import importlib.util
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from rehab_envs.core.cache import PACKAGE, cache_root, hash_files, source_digest
+from rehab_envs.core.layout import LogLayout  # noqa: F401  (re-exported)
 from rehab_envs.io import atomic_write_text
 
 
-@dataclass(frozen=True)
-class LogLayout:
-    """Column slices of the per-step log written by :func:`control_step`."""
-
-    m: int
-    n_u: int
-    n_cdiag: int
-    n_pdiag: int
-
-    @functools.cached_property
-    def _layout(self):
-        m = self.m
-        names = [("t", 1), ("x", m), ("xdot", m), ("x_des", m), ("xdot_des", m),
-                 ("xddot_des", m), ("f_h", m), ("f_meas", m), ("F_cmd", m), ("F_eff", m),
-                 ("G_model", m), ("u", self.n_u), ("cdiag", self.n_cdiag), ("pdiag", self.n_pdiag)]
-        out, o = {}, 0
-        for name, n in names:
-            out[name] = slice(o, o + n)
-            o += n
-        return out, o
-
-    @property
-    def width(self) -> int:
-        return self._layout[1]
-
-    def slices(self) -> dict[str, slice]:
-        return self._layout[0]
-
-    def split(self, log: np.ndarray) -> dict[str, np.ndarray]:
-        """Named views of a log block (rows = steps); ``t`` is 1-D."""
-        out = {k: log[:, sl] for k, sl in self.slices().items()}
-        out["t"] = out["t"][:, 0]
-        return out
+# LogLayout lives with the other layouts (core/layout.py); re-exported here
 
 
 # ---- the composed loop --------------------------------------------------------------------

@@ -15,7 +15,7 @@ reaction-delay ring buffer (``buf_len`` rows × 2m: perceived error and error ra
 """
 from __future__ import annotations
 
-from collections import namedtuple
+from rehab_envs.core.layout import Entry, Layout, block_index
 
 # (name, unit, meaning) -- the order IS the layout
 PAT_SCALARS = (
@@ -88,26 +88,40 @@ DIAG_NAMES = (
 N_DIAG = len(DIAG_NAMES)
 
 
-def _index(fields):
-    names = [f[0] for f in fields]
-    return namedtuple("Index", names)(*range(len(names)))
+def _layout(scalars, vectors, extra=()) -> tuple[Entry, ...]:
+    """The core/layout declaration: scalars, then one m-vector per vector field."""
+    return (tuple(Entry(n, 1, u, d) for n, u, d in scalars)
+            + tuple(Entry(n, "m", u, d) for n, u, d in vectors) + tuple(extra))
 
 
-S = _index(PAT_SCALARS)
-V = _index(PAT_VECTORS)
-MS = _index(MEM_SCALARS)
-MV = _index(MEM_VECTORS)
-D = _index([(n,) for n in DIAG_NAMES])
+PAT_ENTRIES = _layout(PAT_SCALARS, PAT_VECTORS)
+MEM_ENTRIES = _layout(MEM_SCALARS, MEM_VECTORS,
+                      (Entry("delay_buffer", "buffer", "coord", "buf_len × 2m"),))
+# module-level namedtuples of ints (frozen by numba): scalar offsets, and the block index k
+# of each vector (at n_scalar + k·m)
+S = Layout(PAT_ENTRIES[:len(PAT_SCALARS)]).index("S")
+V = block_index([n for n, _, _ in PAT_VECTORS], "V")
+MS = Layout(MEM_ENTRIES[:len(MEM_SCALARS)]).index("MS")
+MV = block_index([n for n, _, _ in MEM_VECTORS], "MV")
+D = block_index(DIAG_NAMES, "D")
 N_PS, N_PV = len(PAT_SCALARS), len(PAT_VECTORS)
 N_MS, N_MV = len(MEM_SCALARS), len(MEM_VECTORS)
 
 
+def pat_layout(m: int) -> Layout:
+    return Layout(PAT_ENTRIES, m=m)
+
+
+def mem_layout(m: int, buf_len: int) -> Layout:
+    return Layout(MEM_ENTRIES, m=m, buffer=2 * m * buf_len)
+
+
 def pat_size(m: int) -> int:
-    return N_PS + N_PV * m
+    return pat_layout(m).size
 
 
 def mem_size(m: int, buf_len: int) -> int:
-    return N_MS + N_MV * m + 2 * m * buf_len
+    return mem_layout(m, buf_len).size
 
 
 def pat_vec(name: str, m: int) -> slice:

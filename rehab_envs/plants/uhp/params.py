@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.layout import Entry, Layout
+
 
 # Safety limits stated in §5 (test 3): contact force within ±60 N, contact-point impedance
 # below 400 N/m (400 N/m × 150 mm = 60 N). The env reports violations as safety events.
@@ -100,42 +102,68 @@ class UHPParams:
         return (self.l4_m + self.d1_m + self.l7_m) / self.l3_m
 
 
-# ---- parameter array layout (one place) -------------------------------------------------
-_P_IM, _P_BM, _P_FC, _P_BETA = 0, 2, 4, 6
-_P_RP1, _P_RP2, _P_K, _P_L0, _P_TRAVEL = 8, 9, 10, 11, 15
-_P_L = 16            # l1..l10 at 16..25
-_P_D1 = 26
-_P_LCM, _P_MASS, _P_INER = 27, 32, 37     # 5, 5, 15
-_P_G, _P_TLIM, _P_WN, _P_ZETA, _P_DT = 52, 53, 54, 55, 56
-_P_SENC, _P_SPOT, _P_LOCKP, _P_LOCKM, _P_FCOMP, _P_LEN = 57, 58, 59, 60, 61, 62
+# ---- parameter array layout (one declaration, core/layout.py) ---------------------------
+UHP_PARAMS = Layout((
+    Entry("motor_inertia", 2, "kg·m²", "I_m (m1, m2)"),
+    Entry("motor_viscous", 2, "N·m·s/rad", "B_m"),
+    Entry("motor_coulomb", 2, "N·m", "F_c"),
+    Entry("motor_tanh_beta", 2, "s/rad", "β of eq 19"),
+    Entry("r_p1", 1, "m"),
+    Entry("r_p2", 1, "m"),
+    Entry("spring_k", 1, "N/m"),
+    Entry("spring_preload", 4, "m", "l_0i (A, B, C, D)"),
+    Entry("spring_travel", 1, "m"),
+    Entry("lengths", 10, "m", "l1 … l10"),
+    Entry("d1", 1, "m", "slider"),
+    Entry("l_cm", 5, "m", "E1 … E5"),
+    Entry("mass", 5, "kg", "E1 … E5 (× mass_scale)"),
+    Entry("inertia", 15, "kg·m²", "principal moments of E1 … E5 (× mass_scale)"),
+    Entry("gravity", 1, "m/s²"),
+    Entry("motor_torque_limit", 1, "N·m"),
+    Entry("sea_wn", 1, "rad/s", "2π × sea_bandwidth_hz"),
+    Entry("sea_zeta", 1, "1"),
+    Entry("dt", 1, "s", "control period of the implicit friction step"),
+    Entry("encoder_noise", 1, "rad"),
+    Entry("potentiometer_noise", 1, "m"),
+    Entry("lock_pantograph", 1, "0/1"),
+    Entry("lock_motors", 1, "0/1"),
+    Entry("friction_compensation", 1, "1"),
+))
+_o = UHP_PARAMS.offset
+# module-level ints: numba freezes them as constants in the kernels
+_P_IM, _P_BM, _P_FC, _P_BETA = (_o("motor_inertia"), _o("motor_viscous"), _o("motor_coulomb"),
+                                _o("motor_tanh_beta"))
+_P_RP1, _P_RP2, _P_K, _P_L0, _P_TRAVEL = (_o("r_p1"), _o("r_p2"), _o("spring_k"),
+                                          _o("spring_preload"), _o("spring_travel"))
+_P_L = _o("lengths")            # l1..l10
+_P_D1 = _o("d1")
+_P_LCM, _P_MASS, _P_INER = _o("l_cm"), _o("mass"), _o("inertia")
+_P_G, _P_TLIM, _P_WN, _P_ZETA, _P_DT = (_o("gravity"), _o("motor_torque_limit"), _o("sea_wn"),
+                                        _o("sea_zeta"), _o("dt"))
+_P_SENC, _P_SPOT, _P_LOCKP, _P_LOCKM, _P_FCOMP = (_o("encoder_noise"), _o("potentiometer_noise"),
+                                                  _o("lock_pantograph"), _o("lock_motors"),
+                                                  _o("friction_compensation"))
+_P_LEN = UHP_PARAMS.size
+del _o
 
 
 def param_array(p: UHPParams, mass_scale: float = 1.0) -> np.ndarray:
-    out = np.zeros(_P_LEN)
-    out[_P_IM:_P_IM + 2] = p.motor_inertia_kgm2
-    out[_P_BM:_P_BM + 2] = p.motor_viscous_nms_per_rad
-    out[_P_FC:_P_FC + 2] = p.motor_coulomb_nm
-    out[_P_BETA:_P_BETA + 2] = p.motor_tanh_beta_s_per_rad
-    out[_P_RP1], out[_P_RP2], out[_P_K] = p.r_p1_m, p.r_p2_m, p.spring_k_n_per_m
-    out[_P_L0:_P_L0 + 4] = p.spring_preload_m
-    out[_P_TRAVEL] = p.spring_travel_m
-    out[_P_L:_P_L + 10] = (p.l1_m, p.l2_m, p.l3_m, p.l4_m, p.l5_m, p.l6_m, p.l7_m, p.l8_m,
-                           p.l9_m, p.l10_m)
-    out[_P_D1] = p.d1_m
-    out[_P_LCM:_P_LCM + 5] = p.l_cm_m
-    out[_P_MASS:_P_MASS + 5] = np.asarray(p.mass_kg) * mass_scale
-    out[_P_INER:_P_INER + 15] = np.asarray(p.inertia_kgm2).ravel() * mass_scale
-    out[_P_G] = p.gravity_m_per_s2
-    out[_P_TLIM] = p.motor_torque_limit_nm
-    out[_P_WN] = 2.0 * np.pi * p.sea_bandwidth_hz
-    out[_P_ZETA] = p.sea_damping_ratio
-    out[_P_DT] = p.dt_s
-    out[_P_SENC] = p.encoder_noise_rad
-    out[_P_SPOT] = p.potentiometer_noise_m
-    out[_P_LOCKP] = 1.0 if p.lock_pantograph else 0.0
-    out[_P_LOCKM] = 1.0 if p.lock_motors else 0.0
-    out[_P_FCOMP] = p.friction_compensation
-    return out
+    """``plant_p`` (or ``model_p`` with the element masses and inertias × ``mass_scale``)."""
+    return UHP_PARAMS.pack(dict(
+        motor_inertia=p.motor_inertia_kgm2, motor_viscous=p.motor_viscous_nms_per_rad,
+        motor_coulomb=p.motor_coulomb_nm, motor_tanh_beta=p.motor_tanh_beta_s_per_rad,
+        r_p1=p.r_p1_m, r_p2=p.r_p2_m, spring_k=p.spring_k_n_per_m,
+        spring_preload=p.spring_preload_m, spring_travel=p.spring_travel_m,
+        lengths=(p.l1_m, p.l2_m, p.l3_m, p.l4_m, p.l5_m, p.l6_m, p.l7_m, p.l8_m, p.l9_m,
+                 p.l10_m),
+        d1=p.d1_m, l_cm=p.l_cm_m, mass=np.asarray(p.mass_kg) * mass_scale,
+        inertia=np.asarray(p.inertia_kgm2).ravel() * mass_scale, gravity=p.gravity_m_per_s2,
+        motor_torque_limit=p.motor_torque_limit_nm, sea_wn=2.0 * np.pi * p.sea_bandwidth_hz,
+        sea_zeta=p.sea_damping_ratio, dt=p.dt_s, encoder_noise=p.encoder_noise_rad,
+        potentiometer_noise=p.potentiometer_noise_m,
+        lock_pantograph=1.0 if p.lock_pantograph else 0.0,
+        lock_motors=1.0 if p.lock_motors else 0.0,
+        friction_compensation=p.friction_compensation))
 
 
 @njit(cache=True)
