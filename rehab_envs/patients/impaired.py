@@ -231,7 +231,7 @@ def build(params: PatientParams, rng: np.random.Generator, plant, task):
 
 
 class ImpairedPatient(Patient):
-    """A fixed patient (one :class:`PatientParams`) behind the Patient protocol."""
+    """A fixed patient (one :class:`PatientParams`) behind the :class:`~rehab_envs.core.components.Patient` contract."""
 
     force = staticmethod(impaired_force)
     n_noise = L.N_NOISE

@@ -142,7 +142,7 @@ def available_populations(directory: Path | None = None) -> list[str]:
 
 
 class Population(Patient):
-    """A named distribution over patients, behind the Patient protocol.
+    """A named distribution over patients, behind the :class:`~rehab_envs.core.components.Patient` contract.
 
     ``reset(rng, plant, task)`` samples one concrete patient from ``rng`` (the env passes
     ``np.random.default_rng(patient_seed)``) and returns ``(pat_p, mem, info)`` with every
