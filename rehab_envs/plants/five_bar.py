@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Plant, PlantKernels, resolve_params
+from rehab_envs.core.shared_kernels import ideal_measure
 
 
 @dataclass(frozen=True)
@@ -365,10 +366,7 @@ def human_jacobian(s, p):
                                      p[_P_LINK + 4 * ka], p[_P_LINK + 4 * kb]))
 
 
-@njit(cache=True)
-def measure(s, f_h, p, noise):
-    """An ideal handle force sensor (the paper's controller does not measure f_h)."""
-    return f_h.copy()
+measure = ideal_measure   # an ideal handle force sensor (Peng's controller does not use f_h)
 
 
 @njit(cache=True)

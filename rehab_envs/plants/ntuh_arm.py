@@ -85,6 +85,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Plant, PlantKernels, resolve_params
+from rehab_envs.core.shared_kernels import cross3 as _cross
 from rehab_envs.core.linalg import solve
 
 DEG = np.pi / 180.0
@@ -299,13 +300,6 @@ def frames(q, p):
 @njit(cache=True)
 def _cr(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-
-
-@njit(cache=True)
-def _cross(a, b):
-    out = np.empty(3)
-    out[0], out[1], out[2] = _cr(a[0], a[1], a[2], b[0], b[1], b[2])
-    return out
 
 
 @njit(cache=True)

@@ -47,6 +47,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Plant, PlantKernels, resolve_params
+from rehab_envs.core.shared_kernels import cross3 as _cross, ideal_measure
 from rehab_envs.core.linalg import mm, mtm, mtv, mv
 
 
@@ -116,15 +117,6 @@ def param_array(params: RRRParams, theta_override: np.ndarray | None = None) -> 
 
 
 # ---- kinematics -----------------------------------------------------------------------
-
-@njit(cache=True)
-def _cross(a, b):
-    out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
 
 @njit(cache=True)
 def frames(q, p):
@@ -506,10 +498,7 @@ def human_jacobian(s, p):
     return np.eye(3)
 
 
-@njit(cache=True)
-def measure(s, f_h, p, noise):
-    """An ideal end-effector force sensor."""
-    return f_h.copy()
+measure = ideal_measure   # an ideal end-effector force sensor
 
 
 # ---- plain-numpy helpers (tests, reset, rendering) --------------------------------------
