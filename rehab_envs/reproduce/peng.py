@@ -18,10 +18,12 @@ paper, so the row is marked ``differs`` and nothing is tuned.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from rehab_envs.controllers.computed_torque import ComputedTorque
+from rehab_envs.io import save_figure
 from rehab_envs.patients.published import PengDisturbance
 from rehab_envs.plants.five_bar import FiveBar
 from rehab_envs.reproduce.common import Row, simulate
@@ -55,20 +57,33 @@ def kp_needed(target_m: float = ERROR_CLAIM_M, kd: float = 150.0, iters: int = 1
     return hi
 
 
-def run(out_dir: Path) -> list[Row]:
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    log = run_experiment()
+class PengResult(NamedTuple):
+    """What :func:`simulate_experiment` produces (1 kHz logs as from :func:`simulate`)."""
+
+    log: dict               # the printed experiment: full model (arm included) in the CT law
+    log_no_arm: dict        # the same with the arm left out of the controller's model
+    kp_needed: float        # 1/s², :func:`kp_needed` at K_d = 150
+
+
+def simulate_experiment(bisection_iters: int = 12) -> PengResult:
+    """The printed experiment, its variant without the arm in the model, and the K_p
+    bisection (``bisection_iters`` steps from [500, 8000] s⁻²)."""
+    return PengResult(run_experiment(), run_experiment(exclude_human=True),
+                      kp_needed(iters=bisection_iters))
+
+
+def compare(res: PengResult) -> list[Row]:
+    """The paper-vs-ours rows: the "≤ 1.2 mm" claim (Fig. 6), the torques (Fig. 7)."""
+    log = res.log
     e = steady_errors(log)
     en = np.linalg.norm(e, axis=1)
     lim = FiveBar().params.motor_torque_limit_nm
     sat = np.any(np.abs(log["u"]) >= lim - 1e-9, axis=1)
-    log_nh = run_experiment(exclude_human=True)
-    en_nh = np.linalg.norm(steady_errors(log_nh), axis=1)
-    need = kp_needed()
+    en_nh = np.linalg.norm(steady_errors(res.log_no_arm), axis=1)
+    need = res.kp_needed
     why = ("CT does not cancel the human force: e ≈ D̂⁻¹F_h/K_p ≈ 5 N/(3 kg·500 s⁻²) ≈ 3.3 mm; "
            f"1.2 mm would need K_p ≈ {need:.0f} s⁻² with K_d = 150 (not stated in the paper)")
-    rows = [
+    return [
         Row(PAPER, "steady-state max tracking error |e| (t >= 2 s)", ERROR_CLAIM_M,
             float(en.max()), "m", claim="at_most", note=why),
         Row(PAPER, "steady-state max |e_x| (t >= 2 s)", ERROR_CLAIM_M, float(np.abs(e[:, 0]).max()),
@@ -85,11 +100,19 @@ def run(out_dir: Path) -> list[Row]:
             note="the arm's inertia then acts as an unmodelled load as well"),
         Row(PAPER, "K_p needed for max |e| <= 1.2 mm (K_d = 150)", None, need, "1/s²"),
     ]
-    _figure(log, log_nh, out_dir / "peng_figs5-7.png")
+
+
+def run(out_dir: Path) -> list[Row]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    res = simulate_experiment()
+    rows = compare(res)
+    _figure(res.log, res.log_no_arm, out_dir / "peng_figs5-7.png")
     return rows
 
 
 def _figure(log, log_nh, path: Path) -> None:
+    """Figs. 5-7 of the paper (path, errors, torques) and the eqs 27-28 disturbance."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -121,5 +144,5 @@ def _figure(log, log_nh, path: Path) -> None:
     ax[1, 1].set(xlabel="t (s)", ylabel="human force (N)", title="eqs 27-28: disturbance")
     ax[1, 1].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
