@@ -31,10 +31,12 @@ below, the printed ones. Those rows use the printed bound as ``paper_value`` wit
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from rehab_envs.io import save_figure
 from rehab_envs.plants import uhp as U
 from rehab_envs.reproduce.common import Row
 
@@ -207,45 +209,130 @@ def _err_stats(a, b, skip):
     return float(e.mean()), float(e.max())
 
 
-def run(out_dir: Path, duration_s: float = DURATION_S) -> list[Row]:
-    """All rows and Figs. 15-19; ``duration_s`` (default two 5 s periods) shortens the
-    four tests for smoke tests."""
+def _check_duration(duration_s: float, where: str) -> None:
     if not (np.isfinite(duration_s) and duration_s >= 1.0):
-        raise ValueError(f"mancisidor.run: duration_s must be >= 1 s, got {duration_s}")
-    import matplotlib
+        raise ValueError(f"mancisidor.{where}: duration_s must be >= 1 s, got {duration_s}")
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(2017)
-    rows: list[Row] = []
-    n = int(round(duration_s / DT_S))
-    skip = int(0.5 / DT_S)       # start-up transient of the motor tracking
-    plant = U.UHP()
+# ---- simulate ---------------------------------------------------------------------------
+
+class MotorsOnly(NamedTuple):
+    """Test 1 (Fig. 15): motors sinusoidal, no external force; P_Cn true and from eqs 5-9, 29."""
+
+    states: np.ndarray          # (n, 8) plant state
+    pcn_true_m: np.ndarray      # (n, 2) inclinometer (exact)
+    pcn_est_m: np.ndarray       # (n, 2) from q_m, n_SA, n_SB
+
+
+class LockedPantograph(NamedTuple):
+    """Test 2 (Fig. 16): P_Tr locked at 0, motors sinusoidal; F_SA, F_SB two ways."""
+
+    states: np.ndarray          # (n, 8)
+    f_pot_n: np.ndarray         # (n, 2) k n from the potentiometers
+    f_motor_n: np.ndarray       # (n, 2) from the motor torques and encoders (eqs 19, 23)
+
+
+class LockedMotors(NamedTuple):
+    """Test 3 (Fig. 17): motors locked, the user's PD hand moves P_Cn round a circle."""
+
+    states: np.ndarray          # (n, 8)
+    f_user_n: np.ndarray        # (n, 2) the user's force on P_Cn (exact)
+    ftr_spring_n: np.ndarray    # (n, 2) F_Tr from the springs (eq 27)
+    ftr_dyn_n: np.ndarray       # (n, 2) F_Tr from the force sensor + dynamics (eq 52)
+    spring_ext_m: np.ndarray    # (n, 4) spring extensions n_i
+
+
+class WholeSystem(NamedTuple):
+    """Test 4 (Figs. 18-19): motors sinusoidal (0.3 rad) while the user holds the origin."""
+
+    states: np.ndarray          # (n, 8)
+    f_user_n: np.ndarray        # (n, 2)
+    pcn_true_m: np.ndarray      # (n, 2)
+    pcn_est_m: np.ndarray       # (n, 2)
+    ftr_spring_n: np.ndarray    # (n, 2) eq 27
+    ftr_dyn_n: np.ndarray       # (n, 2) eq 52
+
+
+class Validation(NamedTuple):
+    """Everything :func:`simulate_validation` produces: the inner SEA loop's frequency
+    response and the four tests of §5, sampled at :data:`DT_S` from ``t_s = 0``."""
+
+    t_s: np.ndarray             # (n,)
+    sea_freqs_hz: np.ndarray
+    sea_gains: np.ndarray       # |F_eff/F_cmd| at each frequency
+    test1: MotorsOnly
+    test2: LockedPantograph
+    test3: LockedMotors
+    test4: WholeSystem
+
+
+#: frequencies of the SEA loop's response (Hz)
+SEA_FREQS_HZ = (1.0, 5.0, 8.0, 10.0, 12.0, 14.0, 16.0, 20.0, 30.0)
+
+
+def _simulate_test1(plant, n, rng) -> MotorsOnly:
     p = plant.param_array()
-    pp = plant.params
-    k_a = pp.amplification
-    t = np.arange(n) * DT_S
+    S, _, _ = _simulate(plant.initial_state(np.zeros(2), np.zeros(2)), p, n, DT_S, 0, 0.5,
+                        0.0, 0.0, 0.0, PERIOD_S)
+    true, est, _ = _contact_estimates(S, p, *_sensors(S, p, rng))
+    return MotorsOnly(S, true, est)
 
-    # ---- geometry / parameter consequences ------------------------------------------
-    rows.append(Row(PAPER, "amplification (l4+d1+l7)/l3 at d1=0 (eq 29)", 3.2, k_a, "1",
-                    rel_tol=0.01, note="0.58/0.18 = 3.222; the paper rounds to 3.2."))
-    rows.append(Row(PAPER, "spring force range k * travel", 120.0,
-                    pp.spring_k_n_per_m * pp.spring_travel_m, "N", rel_tol=1e-9))
-    rows.append(Row(PAPER, "contact force limit = 400 N/m * 150 mm", 60.0,
-                    U.CONTACT_IMPEDANCE_LIMIT_N_PER_M * U.WORKSPACE_RADIUS_M, "N", rel_tol=1e-9))
-    rows.append(Row(PAPER, "F_Tr range = k_a * 60 N", 192.0, k_a * 60.0, "N", rel_tol=0.01,
-                    note="With the unrounded k_a = 3.222 the range is ±193.3 N."))
-    defl = k_a * 60.0 / (2 * pp.spring_k_n_per_m)
-    rows.append(Row(PAPER, "spring extension for 60 N at P_Cn (both antagonists taut)", None,
-                    defl * 1e3, "mm",
-                    note="k_a·60 N shared by two 4000 N/m springs: 24.2 mm, inside the ±30 mm "
-                         "travel, and below every pretension l_0i (31-38 mm), so no cable slackens "
-                         "in the safe force range — consistent with reading l_0i as pretension."))
+
+def _simulate_test2(plant, n, rng) -> LockedPantograph:
+    p = U.UHP(lock_pantograph=True).param_array()
+    s0 = np.zeros(8)
+    s0[0:2] = plant.equilibrium_motor_angles(np.zeros(2))
+    S, Uu, _ = _simulate(s0, p, n, DT_S, 0, 0.5, 0.0, 0.0, 0.0, PERIOD_S)
+    pot, mot = _spring_forces_two_ways(S, Uu, p, *_sensors(S, p, rng))
+    return LockedPantograph(S, pot, mot)
+
+
+def _simulate_test3(plant, n, rng) -> LockedMotors:
+    p = U.UHP(lock_motors=True).param_array()
+    S, _, F = _simulate(plant.initial_state(np.zeros(2), np.zeros(2)), p, n, DT_S, 1, 0.0,
+                        1500.0, 50.0, 0.055, PERIOD_S)
+    qm, nA, nB = _sensors(S, p, rng)
+    _, _, ptr = _contact_estimates(S, p, qm, nA, nB)
+    f_meas = F + FORCE_SIGMA_N * rng.standard_normal(F.shape)
+    spr, dyn = _ftr_two_ways(S, p, qm, nA, nB, ptr, f_meas)
+    ext = np.array([U.spring_forces(s, p)[0] for s in S])
+    return LockedMotors(S, F, spr, dyn, ext)
+
+
+def _simulate_test4(plant, n, rng) -> WholeSystem:
+    p = plant.param_array()
+    S, _, F = _simulate(plant.initial_state(np.zeros(2), np.zeros(2)), p, n, DT_S, 2, 0.3,
+                        1000.0, 40.0, 0.0, PERIOD_S)
+    qm, nA, nB = _sensors(S, p, rng)
+    true, est, ptr = _contact_estimates(S, p, qm, nA, nB)
+    f_meas = F + FORCE_SIGMA_N * rng.standard_normal(F.shape)
+    spr, dyn = _ftr_two_ways(S, p, qm, nA, nB, ptr, f_meas)
+    return WholeSystem(S, F, true, est, spr, dyn)
+
+
+def simulate_validation(duration_s: float = DURATION_S, seed: int = 2017) -> Validation:
+    """The SEA loop's frequency response and §5's four tests, each ``duration_s`` long, with
+    the sensor noise drawn from one generator seeded ``seed`` (tests 1-4 in order)."""
+    _check_duration(duration_s, "simulate_validation")
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s / DT_S))
+    plant = U.UHP()
+    freqs = np.array(SEA_FREQS_HZ)
+    return Validation(np.arange(n) * DT_S, freqs, sea_frequency_response(freqs),
+                      _simulate_test1(plant, n, rng), _simulate_test2(plant, n, rng),
+                      _simulate_test3(plant, n, rng), _simulate_test4(plant, n, rng))
+
+
+# ---- compare ----------------------------------------------------------------------------
+
+SKIP = int(0.5 / DT_S)           # samples: start-up transient of the motor tracking
+
+
+def locked_stiffness(plant, h: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
+    """(K_springs, K_gravity) (2×2, N/m on q = (x_Tr, y_Tr)) at P_Tr = 0 with the motors
+    locked, by central differences of the springs' generalized force and of gravity."""
+    p = plant.param_array()
     s_lock = plant.initial_state(np.zeros(2), np.zeros(2))
-    h = 1e-5
     Ks = np.zeros((2, 2))       # springs (incl. pretension's transverse stiffness)
     Kg = np.zeros((2, 2))       # gravity (inverted pendulum: negative)
     for c in range(2):
@@ -254,6 +341,29 @@ def run(out_dir: Path, duration_s: float = DURATION_S) -> list[Row]:
         sm[2 + c] -= h
         Ks[:, c] = -(U.spring_forces(sp, p)[2] - U.spring_forces(sm, p)[2]) / (2 * h)
         Kg[:, c] = (U.gravity_q(sp[2], sp[3], p) - U.gravity_q(sm[2], sm[3], p)) / (2 * h)
+    return Ks, Kg
+
+
+def geometry_rows(plant) -> list[Row]:
+    """Consequences of the printed geometry and parameters (eq 29, springs, 400 N/m limit)."""
+    pp = plant.params
+    k_a = pp.amplification
+    rows = [
+        Row(PAPER, "amplification (l4+d1+l7)/l3 at d1=0 (eq 29)", 3.2, k_a, "1",
+            rel_tol=0.01, note="0.58/0.18 = 3.222; the paper rounds to 3.2."),
+        Row(PAPER, "spring force range k * travel", 120.0,
+            pp.spring_k_n_per_m * pp.spring_travel_m, "N", rel_tol=1e-9),
+        Row(PAPER, "contact force limit = 400 N/m * 150 mm", 60.0,
+            U.CONTACT_IMPEDANCE_LIMIT_N_PER_M * U.WORKSPACE_RADIUS_M, "N", rel_tol=1e-9),
+        Row(PAPER, "F_Tr range = k_a * 60 N", 192.0, k_a * 60.0, "N", rel_tol=0.01,
+            note="With the unrounded k_a = 3.222 the range is ±193.3 N."),
+        Row(PAPER, "spring extension for 60 N at P_Cn (both antagonists taut)", None,
+            k_a * 60.0 / (2 * pp.spring_k_n_per_m) * 1e3, "mm",
+            note="k_a·60 N shared by two 4000 N/m springs: 24.2 mm, inside the ±30 mm "
+                 "travel, and below every pretension l_0i (31-38 mm), so no cable slackens "
+                 "in the safe force range — consistent with reading l_0i as pretension."),
+    ]
+    Ks, Kg = locked_stiffness(plant)
     Kq = Ks + Kg
     K_contact = np.linalg.eigvalsh(0.5 * (Kq + Kq.T)) / k_a ** 2
     rows.append(Row(PAPER, "contact stiffness, motors locked (min eig)", 400.0,
@@ -265,127 +375,153 @@ def run(out_dir: Path, duration_s: float = DURATION_S) -> list[Row]:
                          "400 N/m is a safety limit on the impedance the controller renders, not "
                          f"a hardware property: with the motors locked the UHP is "
                          f"{K_contact.min() / 400:.1f}x stiffer, so a safe controller must soften it."))
+    return rows
 
-    # ---- inner SEA force loop (ours; the paper gives no controller) ----------------------
-    freqs = np.array([1.0, 5.0, 8.0, 10.0, 12.0, 14.0, 16.0, 20.0, 30.0])
-    gains = sea_frequency_response(freqs)
+
+def _sea_row(v: Validation, pp) -> Row:
+    """Inner SEA force loop (ours; the paper gives no controller): its -3 dB bandwidth."""
+    freqs, gains = v.sea_freqs_hz, v.sea_gains
     below = np.flatnonzero(gains < 1 / np.sqrt(2))
     f_bw = float("nan")
     if below.size and below[0] > 0:
         i = below[0]
         f_bw = float(np.interp(1 / np.sqrt(2), [gains[i], gains[i - 1]], [freqs[i], freqs[i - 1]]))
-    rows.append(Row(PAPER, "SEA force loop -3 dB bandwidth at P_Cn (10 N, locked pantograph)", None,
-                    f_bw, "Hz",
-                    note=f"Ours: {pp.sea_bandwidth_hz:g} Hz critically damped motor-angle loop with "
-                         "spring-torque feed-forward and eq-19 friction compensation; a linear "
-                         "critically damped loop would give 0.64·f_n. Gains at "
-                         + ", ".join(f"{f:g} Hz: {g:.2f}" for f, g in zip(freqs, gains))))
+    return Row(PAPER, "SEA force loop -3 dB bandwidth at P_Cn (10 N, locked pantograph)", None,
+               f_bw, "Hz",
+               note=f"Ours: {pp.sea_bandwidth_hz:g} Hz critically damped motor-angle loop with "
+                    "spring-torque feed-forward and eq-19 friction compensation; a linear "
+                    "critically damped loop would give 0.64·f_n. Gains at "
+                    + ", ".join(f"{f:g} Hz: {g:.2f}" for f, g in zip(freqs, gains)))
 
-    # ---- test 1: motors sinusoidal, no external force (Fig. 15) --------------------------
-    s0 = plant.initial_state(np.zeros(2), np.zeros(2))
-    S1, U1, F1 = _simulate(s0, p, n, DT_S, 0, 0.5, 0.0, 0.0, 0.0, PERIOD_S)
-    qm, nA, nB = _sensors(S1, p, rng)
-    true1, est1, ptr1 = _contact_estimates(S1, p, qm, nA, nB)
-    mean1, max1 = _err_stats(true1, est1, skip)
-    amp_sim = float(np.ptp(true1[skip:, 0]) / np.ptp(S1[skip:, 2]))
-    rows.append(Row(PAPER, "test 1: motion amplification ptp(x_Cn)/ptp(x_Tr)", 3.2, amp_sim, "1",
-                    rel_tol=0.01, note="From the simulated trajectory; equals k_a exactly "
-                                       "because eq 29 is linear in (x_Tr, y_Tr)."))
-    rows.append(Row(PAPER, "test 1: mean P_Cn estimation error", 3.0, mean1 * 1e3, "mm",
-                    rel_tol=0.0, abs_tol=3.0,
-                    note="Paper: < 3 mm on hardware (bound). Simulation: sensor noise only."))
-    rows.append(Row(PAPER, "test 1: max P_Cn estimation error", 6.0, max1 * 1e3, "mm",
-                    rel_tol=0.0, abs_tol=6.0))
-    rows.append(Row(PAPER, "test 1: P_Cn motion range (max |P_Cn|)", None,
-                    float(np.linalg.norm(true1, axis=1).max() * 1e3), "mm"))
 
-    # ---- test 2: pantograph locked, motors sinusoidal (Fig. 16) --------------------------
-    p2 = U.UHP(lock_pantograph=True).param_array()
-    s0 = np.zeros(8)
-    s0[0:2] = plant.equilibrium_motor_angles(np.zeros(2))
-    S2, U2, _ = _simulate(s0, p2, n, DT_S, 0, 0.5, 0.0, 0.0, 0.0, PERIOD_S)
-    qm2, nA2, nB2 = _sensors(S2, p2, rng)
-    pot2, mot2 = _spring_forces_two_ways(S2, U2, p2, qm2, nA2, nB2)
-    e2 = np.abs(pot2[skip:] - mot2[skip:])
-    rows.append(Row(PAPER, "test 2: mean |F_S| error (motor model vs potentiometer)", 2.0,
-                    float(e2.mean()), "N", rel_tol=0.0, abs_tol=2.0,
-                    note="Errors concentrate at velocity reversals, where eq 19's tanh friction "
-                         "(β ≈ 4200 s/rad) is evaluated at a differentiated, noisy encoder rate "
-                         "while the motor is momentarily stuck (static friction)."))
-    rows.append(Row(PAPER, "test 2: spring force amplitude max |F_SA|", None,
-                    float(np.abs(pot2[:, 0]).max()), "N"))
+def _test1_rows(r: MotorsOnly) -> list[Row]:
+    mean1, max1 = _err_stats(r.pcn_true_m, r.pcn_est_m, SKIP)
+    amp_sim = float(np.ptp(r.pcn_true_m[SKIP:, 0]) / np.ptp(r.states[SKIP:, 2]))
+    return [
+        Row(PAPER, "test 1: motion amplification ptp(x_Cn)/ptp(x_Tr)", 3.2, amp_sim, "1",
+            rel_tol=0.01, note="From the simulated trajectory; equals k_a exactly "
+                               "because eq 29 is linear in (x_Tr, y_Tr)."),
+        Row(PAPER, "test 1: mean P_Cn estimation error", 3.0, mean1 * 1e3, "mm",
+            rel_tol=0.0, abs_tol=3.0,
+            note="Paper: < 3 mm on hardware (bound). Simulation: sensor noise only."),
+        Row(PAPER, "test 1: max P_Cn estimation error", 6.0, max1 * 1e3, "mm",
+            rel_tol=0.0, abs_tol=6.0),
+        Row(PAPER, "test 1: P_Cn motion range (max |P_Cn|)", None,
+            float(np.linalg.norm(r.pcn_true_m, axis=1).max() * 1e3), "mm"),
+    ]
 
-    # ---- test 3: motors locked, user moves (Fig. 17) --------------------------------------
-    p3 = U.UHP(lock_motors=True).param_array()
-    s0 = plant.initial_state(np.zeros(2), np.zeros(2))
-    S3, U3, F3 = _simulate(s0, p3, n, DT_S, 1, 0.0, 1500.0, 50.0, 0.055, PERIOD_S)
-    qm3, nA3, nB3 = _sensors(S3, p3, rng)
-    _, _, ptr3 = _contact_estimates(S3, p3, qm3, nA3, nB3)
-    fmeas3 = F3 + FORCE_SIGMA_N * rng.standard_normal(F3.shape)
-    spr3, dyn3 = _ftr_two_ways(S3, p3, qm3, nA3, nB3, ptr3, fmeas3)
-    mean3, max3 = _err_stats(spr3, dyn3, skip)
-    ratio3 = float(np.ptp(spr3[skip:, 0]) / np.ptp(F3[skip:, 0]))
-    rows.append(Row(PAPER, "test 3: F_Tr/F_Cn range ratio (x)", 3.2, ratio3, "1", rel_tol=0.05,
-                    note="Range of the springs' generalized force on P_Tr over the range of the "
-                         "user's force. Statically Q_s = G_q + k_a F_Cn: the spring force also "
-                         "carries the inverted-pendulum gravity load G_q, which grows with the "
-                         "displacement and so widens the F_Tr range beyond k_a (3.22) — the "
-                         "printed 3.2 is the kinematic ratio, not what the springs see."))
-    rows.append(Row(PAPER, "test 3: mean F_Tr error (springs vs sensor+dynamics)", 5.0, mean3, "N",
-                    rel_tol=0.0, abs_tol=5.0))
-    rows.append(Row(PAPER, "test 3: max F_Tr error / 192 N", 10.0, max3 / 192.0 * 100, "%",
-                    rel_tol=0.0, abs_tol=10.0))
-    rows.append(Row(PAPER, "test 3: peak contact force |F_Cn|", None,
-                    float(np.linalg.norm(F3, axis=1).max()), "N"))
-    n3 = np.array([U.spring_forces(s, p3)[0] for s in S3])
-    rows.append(Row(PAPER, "test 3: max |spring extension|", None, float(np.abs(n3).max() * 1e3),
-                    "mm", note="Must stay within the ±30 mm travel."))
 
-    # ---- test 4: whole system, user holds the origin (Figs. 18-19) ------------------------
-    S4, U4, F4 = _simulate(plant.initial_state(np.zeros(2), np.zeros(2)), p, n, DT_S, 2, 0.3,
-                           1000.0, 40.0, 0.0, PERIOD_S)
-    qm4, nA4, nB4 = _sensors(S4, p, rng)
-    true4, est4, ptr4 = _contact_estimates(S4, p, qm4, nA4, nB4)
-    mean4, max4 = _err_stats(true4, est4, skip)
-    fmeas4 = F4 + FORCE_SIGMA_N * rng.standard_normal(F4.shape)
-    spr4, dyn4 = _ftr_two_ways(S4, p, qm4, nA4, nB4, ptr4, fmeas4)
-    fmean4, fmax4 = _err_stats(spr4, dyn4, skip)
-    rows.append(Row(PAPER, "test 4: mean P_Cn estimation error", 3.0, mean4 * 1e3, "mm",
-                    rel_tol=0.0, abs_tol=3.0))
-    rows.append(Row(PAPER, "test 4: max P_Cn estimation error", 10.0, max4 * 1e3, "mm",
-                    rel_tol=0.0, abs_tol=10.0))
-    rows.append(Row(PAPER, "test 4: mean F_Tr error / 192 N", 10.0, fmean4 / 192.0 * 100, "%",
-                    rel_tol=0.0, abs_tol=10.0))
-    rows.append(Row(PAPER, "test 4: peak contact force |F_Cn|", None,
-                    float(np.linalg.norm(F4, axis=1).max()), "N"))
+def _test2_rows(r: LockedPantograph) -> list[Row]:
+    e2 = np.abs(r.f_pot_n[SKIP:] - r.f_motor_n[SKIP:])
+    return [
+        Row(PAPER, "test 2: mean |F_S| error (motor model vs potentiometer)", 2.0,
+            float(e2.mean()), "N", rel_tol=0.0, abs_tol=2.0,
+            note="Errors concentrate at velocity reversals, where eq 19's tanh friction "
+                 "(β ≈ 4200 s/rad) is evaluated at a differentiated, noisy encoder rate "
+                 "while the motor is momentarily stuck (static friction)."),
+        Row(PAPER, "test 2: spring force amplitude max |F_SA|", None,
+            float(np.abs(r.f_pot_n[:, 0]).max()), "N"),
+    ]
 
-    # ---- figures like Figs. 15-19 ---------------------------------------------------------
-    def fig(name, series, ylabel):
-        f, axs = plt.subplots(len(series), 1, figsize=(7, 2.4 * len(series)), sharex=True)
-        for ax, (title, curves) in zip(np.atleast_1d(axs), series):
-            for y, lab, st in curves:
-                ax.plot(t[::4], y[::4], st, label=lab, lw=1.0)   # 250 Hz is plenty to plot
-            ax.set_title(title, fontsize=9)
-            ax.set_ylabel(ylabel)
-            ax.legend(fontsize=7, loc="upper right")
-        np.atleast_1d(axs)[-1].set_xlabel("t [s]")
-        f.tight_layout()
-        f.savefig(out_dir / name, dpi=90)
-        plt.close(f)
 
-    fig("fig15_kinematics.png", [(f"test 1: {c}_Cn", [(true1[:, i] * 1e3, "true", "k-"),
-                                                       (est1[:, i] * 1e3, "estimated", "r--")])
-                                 for i, c in enumerate("xy")], "mm")
-    fig("fig16_sea_forces.png", [(f"test 2: F_S{c}", [(pot2[:, i], "k n (potentiometer)", "k-"),
-                                                      (mot2[:, i], "motor model eqs 19/23", "r--")])
-                                 for i, c in enumerate("AB")], "N")
-    fig("fig17_pantograph_forces.png", [(f"test 3: F_Tr,{c}", [(spr3[:, i], "springs eq 27", "k-"),
-                                                               (dyn3[:, i], "sensor + eq 52", "r--")])
-                                        for i, c in enumerate("xy")], "N")
-    fig("fig18_whole_kinematics.png", [(f"test 4: {c}_Cn", [(true4[:, i] * 1e3, "true", "k-"),
-                                                             (est4[:, i] * 1e3, "estimated", "r--")])
-                                       for i, c in enumerate("xy")], "mm")
-    fig("fig19_whole_forces.png", [(f"test 4: F_Tr,{c}", [(spr4[:, i], "springs eq 27", "k-"),
-                                                          (dyn4[:, i], "sensor + eq 52", "r--")])
-                                   for i, c in enumerate("xy")], "N")
+def _test3_rows(r: LockedMotors) -> list[Row]:
+    mean3, max3 = _err_stats(r.ftr_spring_n, r.ftr_dyn_n, SKIP)
+    ratio3 = float(np.ptp(r.ftr_spring_n[SKIP:, 0]) / np.ptp(r.f_user_n[SKIP:, 0]))
+    return [
+        Row(PAPER, "test 3: F_Tr/F_Cn range ratio (x)", 3.2, ratio3, "1", rel_tol=0.05,
+            note="Range of the springs' generalized force on P_Tr over the range of the "
+                 "user's force. Statically Q_s = G_q + k_a F_Cn: the spring force also "
+                 "carries the inverted-pendulum gravity load G_q, which grows with the "
+                 "displacement and so widens the F_Tr range beyond k_a (3.22) — the "
+                 "printed 3.2 is the kinematic ratio, not what the springs see."),
+        Row(PAPER, "test 3: mean F_Tr error (springs vs sensor+dynamics)", 5.0, mean3, "N",
+            rel_tol=0.0, abs_tol=5.0),
+        Row(PAPER, "test 3: max F_Tr error / 192 N", 10.0, max3 / 192.0 * 100, "%",
+            rel_tol=0.0, abs_tol=10.0),
+        Row(PAPER, "test 3: peak contact force |F_Cn|", None,
+            float(np.linalg.norm(r.f_user_n, axis=1).max()), "N"),
+        Row(PAPER, "test 3: max |spring extension|", None,
+            float(np.abs(r.spring_ext_m).max() * 1e3), "mm",
+            note="Must stay within the ±30 mm travel."),
+    ]
+
+
+def _test4_rows(r: WholeSystem) -> list[Row]:
+    mean4, max4 = _err_stats(r.pcn_true_m, r.pcn_est_m, SKIP)
+    fmean4, _ = _err_stats(r.ftr_spring_n, r.ftr_dyn_n, SKIP)
+    return [
+        Row(PAPER, "test 4: mean P_Cn estimation error", 3.0, mean4 * 1e3, "mm",
+            rel_tol=0.0, abs_tol=3.0),
+        Row(PAPER, "test 4: max P_Cn estimation error", 10.0, max4 * 1e3, "mm",
+            rel_tol=0.0, abs_tol=10.0),
+        Row(PAPER, "test 4: mean F_Tr error / 192 N", 10.0, fmean4 / 192.0 * 100, "%",
+            rel_tol=0.0, abs_tol=10.0),
+        Row(PAPER, "test 4: peak contact force |F_Cn|", None,
+            float(np.linalg.norm(r.f_user_n, axis=1).max()), "N"),
+    ]
+
+
+def compare(v: Validation, plant=None) -> list[Row]:
+    """All rows: geometry, the SEA loop, then tests 1-4 (bounds as in the module docstring)."""
+    plant = plant or U.UHP()
+    return (geometry_rows(plant) + [_sea_row(v, plant.params)] + _test1_rows(v.test1)
+            + _test2_rows(v.test2) + _test3_rows(v.test3) + _test4_rows(v.test4))
+
+
+# ---- figures ----------------------------------------------------------------------------
+
+def _fig_series(path: Path, t, series, ylabel: str) -> None:
+    """One panel per ``(title, [(y, label, style), ...])``, stacked, sharing ``t``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f, axs = plt.subplots(len(series), 1, figsize=(7, 2.4 * len(series)), sharex=True)
+    for ax, (title, curves) in zip(np.atleast_1d(axs), series):
+        for y, lab, st in curves:
+            ax.plot(t[::4], y[::4], st, label=lab, lw=1.0)   # 250 Hz is plenty to plot
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7, loc="upper right")
+    np.atleast_1d(axs)[-1].set_xlabel("t [s]")
+    f.tight_layout()
+    save_figure(f, path, dpi=90)
+    plt.close(f)
+
+
+def figures(v: Validation, out_dir: Path) -> None:
+    """Figs. 15-19: each test's two estimates of the same quantity, per axis."""
+    t, r1, r2, r3, r4 = v.t_s, v.test1, v.test2, v.test3, v.test4
+    _fig_series(out_dir / "fig15_kinematics.png", t,
+                [(f"test 1: {c}_Cn", [(r1.pcn_true_m[:, i] * 1e3, "true", "k-"),
+                                      (r1.pcn_est_m[:, i] * 1e3, "estimated", "r--")])
+                 for i, c in enumerate("xy")], "mm")
+    _fig_series(out_dir / "fig16_sea_forces.png", t,
+                [(f"test 2: F_S{c}", [(r2.f_pot_n[:, i], "k n (potentiometer)", "k-"),
+                                      (r2.f_motor_n[:, i], "motor model eqs 19/23", "r--")])
+                 for i, c in enumerate("AB")], "N")
+    _fig_series(out_dir / "fig17_pantograph_forces.png", t,
+                [(f"test 3: F_Tr,{c}", [(r3.ftr_spring_n[:, i], "springs eq 27", "k-"),
+                                        (r3.ftr_dyn_n[:, i], "sensor + eq 52", "r--")])
+                 for i, c in enumerate("xy")], "N")
+    _fig_series(out_dir / "fig18_whole_kinematics.png", t,
+                [(f"test 4: {c}_Cn", [(r4.pcn_true_m[:, i] * 1e3, "true", "k-"),
+                                      (r4.pcn_est_m[:, i] * 1e3, "estimated", "r--")])
+                 for i, c in enumerate("xy")], "mm")
+    _fig_series(out_dir / "fig19_whole_forces.png", t,
+                [(f"test 4: F_Tr,{c}", [(r4.ftr_spring_n[:, i], "springs eq 27", "k-"),
+                                        (r4.ftr_dyn_n[:, i], "sensor + eq 52", "r--")])
+                 for i, c in enumerate("xy")], "N")
+
+
+def run(out_dir: Path, duration_s: float = DURATION_S) -> list[Row]:
+    """All rows and Figs. 15-19; ``duration_s`` (default two 5 s periods) shortens the
+    four tests for smoke tests."""
+    _check_duration(duration_s, "run")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    v = simulate_validation(duration_s)
+    rows = compare(v)
+    figures(v, out_dir)
     return rows
