@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from rehab_envs.core.kernel import LogLayout, run_substeps
+from rehab_envs.io import save_figure
 from rehab_envs.reproduce.common import Row, write_reproduction
 
 PAPER = "zhang"
@@ -147,28 +149,90 @@ def static_rows() -> list[Row]:
     return rows
 
 
-def run(out_dir: Path) -> list[Row]:
+# ---- simulate ---------------------------------------------------------------------------
+
+#: §V-A circle runs: (label, control/RK4 step s, torque limit N·m; None = the plant's 150 N·m)
+CIRCLE_RUNS = (("10 kHz, no torque limit", 1e-4, 1e9), ("10 kHz, 150 N·m limit", 1e-4, None),
+               ("1 kHz, 150 N·m limit", 1e-3, None))
+#: §V-A constant human force (N, per axis)
+CIRCLE_F_H_N = 0.08 * np.array([10.0, 10.0, 10.0])
+#: §V-B line tests on the five-bar: (name, a_h m, start offset from the line's start m — ours)
+LINE_TESTS = (("Test I", 0.0, (0.0, -0.02)), ("Test II", 0.05, (0.0, 0.0)))
+
+
+class LineRun(NamedTuple):
+    """One §V-B straight-line test (f_h = 0) on the five-bar."""
+
+    log: dict           # from :func:`simulate`
+    a_h_m: float
+    offset_m: tuple     # start offset (ours)
+
+
+class ZhangRuns(NamedTuple):
+    """Everything :func:`simulate_experiments` produces."""
+
+    circle: dict        # run label (:data:`CIRCLE_RUNS`) → log of :func:`simulate`
+    line: dict          # test name (:data:`LINE_TESTS`) → :class:`LineRun`
+    line_unavailable: str = ""   # why ``line`` is empty (five-bar not importable), else ""
+
+
+def simulate_circle(runs=CIRCLE_RUNS, duration_s: float | None = None) -> dict:
+    """§V-A: the RRR from the paper's q0 on the 3-D circle under the constant f_h, one run per
+    ``(label, dt_s, torque_limit_nm)``, each ``duration_s`` long (default one period)."""
     from rehab_envs.controllers.region import RegionController
     from rehab_envs.plants.rrr import RRR
-    from rehab_envs.tasks.zhang import ZhangCircle, ZhangLine
+    from rehab_envs.tasks.zhang import ZhangCircle
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows = static_rows()
-    rrr = RRR()
-    q0 = np.array(RRR.paper_q0_rad)
     circle = ZhangCircle()
-
-    # ---- 3-D circle simulation (§V-A) ----
-    f_h = 0.08 * np.array([10.0, 10.0, 10.0])
-    s0 = rrr.state_from_joints(q0)
-    runs = {}
-    for label, dt, tl in (("10 kHz, no torque limit", 1e-4, 1e9), ("10 kHz, 150 N·m limit", 1e-4, None),
-                          ("1 kHz, 150 N·m limit", 1e-3, None)):
+    s0 = RRR().state_from_joints(np.array(RRR.paper_q0_rad))
+    T = circle.period_s if duration_s is None else duration_s
+    out = {}
+    for label, dt, tl in runs:
         plant = RRR() if tl is None else RRR(torque_limit_nm=tl)
-        ctrl = RegionController("simulation")
-        res = simulate(plant, ctrl, circle, s0, f_h, circle.period_s, dt_s=dt)
-        runs[label] = res
+        out[label] = simulate(plant, RegionController("simulation"), circle, s0, CIRCLE_F_H_N, T,
+                              dt_s=dt)
+    return out
+
+
+def simulate_line(tests=LINE_TESTS) -> tuple[dict, str]:
+    """§V-B on the five-bar at 1 kHz: ``({name: LineRun}, "")``, or ``({}, why)`` if the
+    five-bar plant cannot be imported."""
+    from rehab_envs.controllers.region import RegionController
+    from rehab_envs.tasks.zhang import ZhangLine
+
+    try:
+        from rehab_envs.plants.five_bar import FiveBar
+    except ImportError as exc:  # pragma: no cover - five-bar missing
+        return {}, f"five-bar plant not importable: {exc}"
+    fb = FiveBar()
+    line = ZhangLine()
+    line.check_workspace(fb)
+    out = {}
+    for test, a_h, offset in tests:
+        x_start = line.start()[0] + np.array(offset)
+        res = simulate(fb, RegionController("experiment", a_h_m=a_h), line,
+                       fb.initial_state(x_start, np.zeros(2)), np.zeros(2), line.duration_s,
+                       dt_s=1e-3, assist=[a_h])
+        out[test] = LineRun(res, a_h, offset)
+    return out, ""
+
+
+def simulate_experiments() -> ZhangRuns:
+    """The circle runs of §V-A and the line tests of §V-B."""
+    line, why = simulate_line()
+    return ZhangRuns(simulate_circle(), line, why)
+
+
+# ---- compare ----------------------------------------------------------------------------
+
+#: §V-B printed RMS e_r (m) and RMS e_v (m/s) per line test
+LINE_PAPER_RMS = {"Test I": (0.01305, 0.0102), "Test II": (0.00147, 0.0035)}
+
+
+def circle_rows(circle: dict) -> list[Row]:
+    """§V-A rows of each circle run (event times, RMS e_r, peak torque and speed)."""
+    rows: list[Row] = []
+    for label, res in circle.items():
         mt = circle_metrics(res)
         base = f"3-D circle [{label}]"
         okn = "" if mt["complete"] else " The run diverged before T (numerical blow-up)."
@@ -197,46 +261,69 @@ def run(out_dir: Path) -> list[Row]:
                      "‖δx‖ ≈ a_i)."),
             Row(PAPER, f"{base}: max end-effector speed", None, mt["max_speed"], "m/s"),
         ]
+    return rows
 
-    # ---- 2-DOF straight line on the five-bar (§V-B) ----
-    line_res = {}
-    try:
-        from rehab_envs.plants.five_bar import FiveBar
-        fb = FiveBar()
-        line = ZhangLine()
-        line.check_workspace(fb)
-        for test, a_h, offset, pe_r, pe_v in (("Test I", 0.0, (0.0, -0.02), 0.01305, 0.0102),
-                                             ("Test II", 0.05, (0.0, 0.0), 0.00147, 0.0035)):
-            ctrl = RegionController("experiment", a_h_m=a_h)
-            x_start = line.start()[0] + np.array(offset)
-            res = simulate(fb, ctrl, line, fb.initial_state(x_start, np.zeros(2)), np.zeros(2),
-                           line.duration_s, dt_s=1e-3, assist=[a_h])
-            line_res[test] = (res, a_h)
-            lm = line_metrics(res, a_h)
-            why = ("simulated five-bar + arm without friction, delay or a subject (f_h = 0); the "
-                   "paper's planar robot had 0.05 s control delay and high friction and in "
-                   f"Test II a sideways push. Start offset {offset} m is ours. Any agreement "
-                   "is therefore coincidental, not a reproduction of the hardware result.")
-            rows += [Row(PAPER, f"line {test} (a_h={a_h} m): RMS e_r", pe_r, lm["rms_e_r"], "m",
-                         rel_tol=0.2, note=why),
-                     Row(PAPER, f"line {test} (a_h={a_h} m): RMS e_v", pe_v, lm["rms_e_v"], "m/s",
-                         rel_tol=0.2, note=why)]
-    except ImportError as exc:  # pragma: no cover - five-bar missing
-        rows.append(Row(PAPER, "line experiment on the five-bar", None, float("nan"), "-",
-                        note=f"five-bar plant not importable: {exc}"))
 
-    _figures(out_dir, runs, line_res, circle)
+def line_rows(line: dict, unavailable: str = "") -> list[Row]:
+    """§V-B rows: RMS e_r and e_v of each line test against the hardware's printed values."""
+    if unavailable:  # pragma: no cover - five-bar missing
+        return [Row(PAPER, "line experiment on the five-bar", None, float("nan"), "-",
+                    note=unavailable)]
+    rows: list[Row] = []
+    for test, run_ in line.items():
+        pe_r, pe_v = LINE_PAPER_RMS[test]
+        a_h = run_.a_h_m
+        lm = line_metrics(run_.log, a_h)
+        why = ("simulated five-bar + arm without friction, delay or a subject (f_h = 0); the "
+               "paper's planar robot had 0.05 s control delay and high friction and in "
+               f"Test II a sideways push. Start offset {run_.offset_m} m is ours. Any agreement "
+               "is therefore coincidental, not a reproduction of the hardware result.")
+        rows += [Row(PAPER, f"line {test} (a_h={a_h} m): RMS e_r", pe_r, lm["rms_e_r"], "m",
+                     rel_tol=0.2, note=why),
+                 Row(PAPER, f"line {test} (a_h={a_h} m): RMS e_v", pe_v, lm["rms_e_v"], "m/s",
+                     rel_tol=0.2, note=why)]
+    return rows
+
+
+def compare(runs: ZhangRuns) -> list[Row]:
+    """:func:`static_rows`, then the circle's and the line's rows."""
+    return static_rows() + circle_rows(runs.circle) + line_rows(runs.line, runs.line_unavailable)
+
+
+def run(out_dir: Path) -> list[Row]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    runs = simulate_experiments()
+    rows = compare(runs)
+    figures(out_dir, runs)
     write_reproduction(rows, out_dir)
     return rows
 
 
-def _figures(out_dir, runs, line_res, circle):
+# ---- figures ----------------------------------------------------------------------------
+
+def _plt():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    return plt
 
+
+def figures(out_dir: Path, runs: ZhangRuns) -> None:
+    """Figs. 2, 3 and 5 (the region functions), Fig. 6 (circle), Figs. 8-9 (line)."""
+    from rehab_envs.tasks.zhang import ZhangCircle
+
+    _fig_shapes(out_dir)
+    if runs.circle:
+        _fig_circle(out_dir, runs.circle, ZhangCircle())
+    if runs.line:
+        _fig_line(out_dir, runs.line)
+
+
+def _fig_shapes(out_dir: Path) -> None:
     from rehab_envs.controllers.region import kp_value, region_radii, weight
 
+    plt = _plt()
     # Fig. 2: w vs ‖Δx‖ (a_r = 2, a_t = 4.5 as in the paper's illustration)
     r = np.linspace(0, 6, 600)
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
@@ -253,52 +340,56 @@ def _figures(out_dir, runs, line_res, circle):
     ax[2].plot(r, vals[:, 2])
     ax[2].set(xlabel="‖δx‖", ylabel="P_t", title="Fig. 5: pseudo-potential")
     fig.tight_layout()
-    fig.savefig(out_dir / "zhang_fig2_3_5_shapes.png", dpi=110)
+    save_figure(fig, out_dir / "zhang_fig2_3_5_shapes.png", dpi=110)
     plt.close(fig)
 
-    # Fig. 6: 3-D circle
-    if runs:
-        fig = plt.figure(figsize=(14, 4.2))
-        ax3 = fig.add_subplot(1, 3, 1, projection="3d")
-        path = circle.path()
-        ax3.plot(*path.T, "k--", lw=1, label="x_des")
-        for label, res in runs.items():
-            ax3.plot(*res["x"].T, lw=1.2, label=label)
-        ax3.set(xlabel="x", ylabel="y", zlabel="z", title="Fig. 6(a) trajectories")
-        ax3.legend(fontsize=7)
-        axb = fig.add_subplot(1, 3, 2)
-        res = next(iter(runs.values()))
-        for i, c in enumerate("rgb"):
-            axb.plot(res["t"], res["x_des"][:, i], c + "--", lw=1)
-            axb.plot(res["t"], res["x"][:, i], c, lw=1.2, label="xyz"[i])
-        axb.set(xlabel="t [s]", ylabel="position [m]", title="Fig. 6(b) per axis (10 kHz run)")
-        axb.legend()
-        axc = fig.add_subplot(1, 3, 3)
-        for label, res in runs.items():
-            axc.plot(res["t"], res["diag"]["dx_norm"], lw=1.2, label=label)
-        d = next(iter(runs.values()))["diag"]
-        axc.axhline(d["a_h"][0], c="g", ls=":", label="a_h")
-        axc.axhline(d["a_r"][0], c="r", ls=":", label="a_r")
-        axc.set(xlabel="t [s]", ylabel="‖Δx‖ [m]", yscale="log", title="Fig. 6(c) ‖Δx‖")
-        axc.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(out_dir / "zhang_fig6_circle.png", dpi=110)
-        plt.close(fig)
 
-    if line_res:
-        fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
-        for test, (res, a_h) in line_res.items():
-            ax[0].plot(*res["x"].T, label=f"{test} (a_h={a_h})")
-            ax[1].plot(res["t"], res["diag"]["e_r"], label=test)
-            ax[2].plot(res["t"], res["xdot"][:, 0], label=f"{test} v1")
-        res = next(iter(line_res.values()))[0]
-        ax[0].plot(*res["x_des"].T, "k--", lw=1, label="x_des")
-        ax[2].plot(res["t"], res["xdot_des"][:, 0], "k--", lw=1, label="desired v1")
-        ax[0].set(xlabel="x1 [m]", ylabel="x2 [m]", title="Figs. 8-9(a) paths (five-bar)")
-        ax[1].set(xlabel="t [s]", ylabel="e_r [m]", title="region error")
-        ax[2].set(xlabel="t [s]", ylabel="v1 [m/s]", title="velocity")
-        for a in ax:
-            a.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(out_dir / "zhang_fig8_9_line.png", dpi=110)
-        plt.close(fig)
+def _fig_circle(out_dir: Path, runs: dict, circle) -> None:
+    plt = _plt()
+    fig = plt.figure(figsize=(14, 4.2))
+    ax3 = fig.add_subplot(1, 3, 1, projection="3d")
+    path = circle.path()
+    ax3.plot(*path.T, "k--", lw=1, label="x_des")
+    for label, res in runs.items():
+        ax3.plot(*res["x"].T, lw=1.2, label=label)
+    ax3.set(xlabel="x", ylabel="y", zlabel="z", title="Fig. 6(a) trajectories")
+    ax3.legend(fontsize=7)
+    axb = fig.add_subplot(1, 3, 2)
+    res = next(iter(runs.values()))
+    for i, c in enumerate("rgb"):
+        axb.plot(res["t"], res["x_des"][:, i], c + "--", lw=1)
+        axb.plot(res["t"], res["x"][:, i], c, lw=1.2, label="xyz"[i])
+    axb.set(xlabel="t [s]", ylabel="position [m]", title="Fig. 6(b) per axis (10 kHz run)")
+    axb.legend()
+    axc = fig.add_subplot(1, 3, 3)
+    for label, res in runs.items():
+        axc.plot(res["t"], res["diag"]["dx_norm"], lw=1.2, label=label)
+    d = next(iter(runs.values()))["diag"]
+    axc.axhline(d["a_h"][0], c="g", ls=":", label="a_h")
+    axc.axhline(d["a_r"][0], c="r", ls=":", label="a_r")
+    axc.set(xlabel="t [s]", ylabel="‖Δx‖ [m]", yscale="log", title="Fig. 6(c) ‖Δx‖")
+    axc.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, out_dir / "zhang_fig6_circle.png", dpi=110)
+    plt.close(fig)
+
+
+def _fig_line(out_dir: Path, line: dict) -> None:
+    plt = _plt()
+    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
+    for test, lr in line.items():
+        res = lr.log
+        ax[0].plot(*res["x"].T, label=f"{test} (a_h={lr.a_h_m})")
+        ax[1].plot(res["t"], res["diag"]["e_r"], label=test)
+        ax[2].plot(res["t"], res["xdot"][:, 0], label=f"{test} v1")
+    res = next(iter(line.values())).log
+    ax[0].plot(*res["x_des"].T, "k--", lw=1, label="x_des")
+    ax[2].plot(res["t"], res["xdot_des"][:, 0], "k--", lw=1, label="desired v1")
+    ax[0].set(xlabel="x1 [m]", ylabel="x2 [m]", title="Figs. 8-9(a) paths (five-bar)")
+    ax[1].set(xlabel="t [s]", ylabel="e_r [m]", title="region error")
+    ax[2].set(xlabel="t [s]", ylabel="v1 [m/s]", title="velocity")
+    for a in ax:
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, out_dir / "zhang_fig8_9_line.png", dpi=110)
+    plt.close(fig)
