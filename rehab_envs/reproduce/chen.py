@@ -53,12 +53,14 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from rehab_envs.controllers.aan import AANController
 from rehab_envs.core.kernel import LogLayout, run_substeps
+from rehab_envs.io import save_figure
 from rehab_envs.plants.ntuh_arm import NTUHArm, arm_dynamics, frames
 from rehab_envs.reproduce.common import Row, write_reproduction
 from rehab_envs.tasks.spline import ClinicalElbow, ElbowShoulderRotation, WindowCleaning
@@ -233,24 +235,103 @@ def passive_sign_law(plant, task, pat_p, dt0: float = DT, tol_deg: float = CONVE
                        f"{max_halvings} halvings: {hist}")
 
 
-def run(out_dir: Path) -> list[Row]:
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    plant = NTUHArm()
-    rows: list[Row] = []
+# ---- simulate the four experiments -------------------------------------------------------
 
-    # ---- passive mode (Fig 12) ---------------------------------------------------------
-    task = ElbowShoulderRotation()
+class PassiveRuns(NamedTuple):
+    """§V-A passive mode (Fig. 12), relaxed patient, on :class:`ElbowShoulderRotation`."""
+
+    sign: dict              # eq 35 as printed (phi = 0) at the converged step
+    history: list           # (dt s, RMSE elbow deg, RMSE rotation deg) for every step tried
+    boundary: dict          # the project's boundary layer (phi = 0.1 rad/s) at DT
+    boundary_half: dict     # the same at DT / 2
+
+
+class WindowRuns(NamedTuple):
+    """§V-B window cleaning (Figs. 13-15) with the "window" patient."""
+
+    active: dict            # K_g = I
+    assistive: dict         # k_sh = k_sv = 1.3
+    inertial_torque_nm: float   # max |M θ̈_d + C θ̇_d| on the shoulder along the path
+
+
+class AANRun(NamedTuple):
+    """§V-C assist-as-needed (Figs. 16-17) with the "aan" patient."""
+
+    log: dict
+
+
+class SmoothnessRuns(NamedTuple):
+    """§V-D THD of the 90° → 10° elbow exercise (Figs. 20-21) in AAN mode."""
+
+    logs: dict              # "session5" / "session9" → log
+    n_reps: int             # repetitions = periods of the fundamental in each log
+    ideal_elbow: np.ndarray  # the defined trajectory's elbow angle (rad) at DT
+
+
+class ChenRuns(NamedTuple):
+    passive: PassiveRuns
+    window: WindowRuns
+    aan: AANRun
+    smoothness: SmoothnessRuns
+
+
+def simulate_passive(plant, task=None) -> PassiveRuns:
+    """eq 35 with the step halved to convergence (:func:`passive_sign_law`) and the
+    boundary-layer variant at 1 ms and 0.5 ms; ``task`` defaults to the paper's."""
+    task = ElbowShoulderRotation() if task is None else task
     relaxed = patient_params(**PATIENTS["relaxed"])
     sign, hist = passive_sign_law(plant, task, relaxed)
+    bl = simulate(plant, AANController(mode="passive"), task, relaxed)
+    bl_half = simulate(plant, AANController(mode="passive"), task, relaxed, dt=DT / 2)
+    return PassiveRuns(sign, hist, bl, bl_half)
+
+
+def simulate_window(plant, task=None) -> WindowRuns:
+    """The spiral (default :class:`WindowCleaning`) in active and in assistive mode."""
+    win = WindowCleaning() if task is None else task
+    pw = patient_params(**PATIENTS["window"])
+    act = simulate(plant, AANController(mode="active"), win, pw)
+    ass = simulate(plant, AANController(mode="assistive"), win, pw)
+    return WindowRuns(act, ass, spiral_inertial_torque(plant, win))
+
+
+def simulate_aan(plant, task=None) -> AANRun:
+    """AAN mode (eq 24) on ``task`` (default :class:`ElbowShoulderRotation`)."""
+    task = ElbowShoulderRotation() if task is None else task
+    return AANRun(simulate(plant, AANController(mode="aan", m_a=_ma(plant, task)), task,
+                           patient_params(**PATIENTS["aan"])))
+
+
+def simulate_smoothness(plant, n_reps: int = 6) -> SmoothnessRuns:
+    """The clinical elbow exercise (``n_reps`` repetitions) for the two tremor patients."""
+    elbow = ClinicalElbow(n_reps=n_reps)
+    ideal = elbow.sample(np.arange(0.0, elbow.duration_s, DT))[:, 3]
+    logs = {sess: simulate(plant, AANController(mode="aan", m_a=_ma(plant, elbow)), elbow,
+                           patient_params(**PATIENTS[sess]))
+            for sess in ("session5", "session9")}
+    return SmoothnessRuns(logs, n_reps, ideal)
+
+
+def simulate_experiments(plant) -> ChenRuns:
+    return ChenRuns(simulate_passive(plant), simulate_window(plant), simulate_aan(plant),
+                    simulate_smoothness(plant))
+
+
+# ---- compare: the paper-vs-ours rows ------------------------------------------------------
+
+_REAL = ("the paper's value is from the real robot (backlash, sensor noise, its own loop "
+         "rate, unmodelled dynamics); a simulation of it should do at least as well")
+_PASSIVE_JOINTS = ((3, "elbow flexion/extension", 1.04),
+                   (2, "shoulder internal/external rotation", 0.3))
+
+
+def passive_rows(r: PassiveRuns) -> list[Row]:
+    """eq 35's RMSEs (headline), the boundary layer's (extra), and both laws' chattering."""
+    sign, hist = r.sign, r.history
     h, h_prev = hist[-1][0], hist[-2][0]
     d_el, d_rot = abs(hist[-1][1] - hist[-2][1]), abs(hist[-1][2] - hist[-2][2])
     sign_1k = hist[0]
-    passive = simulate(plant, AANController(mode="passive"), task, relaxed)
-    passive_half = simulate(plant, AANController(mode="passive"), task, relaxed, dt=DT / 2)
-    trail = ", ".join(f"{dt * 1e6:g} µs: {e:.3f}°/{r:.3f}°" for dt, e, r in hist)
-    real = ("the paper's value is from the real robot (backlash, sensor noise, its own loop "
-            "rate, unmodelled dynamics); a simulation of it should do at least as well")
+    trail = ", ".join(f"{dt * 1e6:g} µs: {e:.3f}°/{r_:.3f}°" for dt, e, r_ in hist)
     note_sign = (f"eq 35 as printed, u = e_r2 + ρ·sgn(e_r1 + e_r2) (λ = 1/s as printed, "
                  f"ρ = 50 rad/s² ours); simulated at step h = {h * 1e6:g} µs (control period = "
                  f"RK4 step, zero-order hold): halving from {h_prev * 1e6:g} µs changed the RMSE "
@@ -258,23 +339,21 @@ def run(out_dir: Path) -> list[Row]:
                  f"{CONVERGENCE_TOL_DEG}° criterion. The sign law's error is a sampling artefact, "
                  f"first order in h (elbow/rotation RMSE by step: {trail}); the continuous law "
                  f"tracks exactly on the surface. The only disturbance simulated is the joint "
-                 f"friction left out of the controller's model; {real}")
-    for j, name, pv in ((3, "elbow flexion/extension", 1.04),
-                        (2, "shoulder internal/external rotation", 0.3)):
-        rows.append(Row(PAPER, f"passive RMSE {name}", pv, rmse_deg(sign, j), "deg",
-                        claim="at_most", note=note_sign))
+                 f"friction left out of the controller's model; {_REAL}")
+    rows = [Row(PAPER, f"passive RMSE {name}", pv, rmse_deg(sign, j), "deg", claim="at_most",
+                note=note_sign) for j, name, pv in _PASSIVE_JOINTS]
     rows.append(Row(PAPER, "passive eq 35 simulation step h", None, h * 1e6, "µs"))
     for j, name, v in ((3, "elbow", sign_1k[1]), (2, "shoulder rotation", sign_1k[2])):
         rows.append(Row(PAPER, f"passive RMSE {name}, eq 35 at the 1 kHz loop", None, v, "deg"))
-    bl_d = max(abs(rmse_deg(passive, j) - rmse_deg(passive_half, j)) for j in (2, 3))
+    passive = r.boundary
+    bl_d = max(abs(rmse_deg(passive, j) - rmse_deg(r.boundary_half, j)) for j in (2, 3))
     note_bl = ("the project's boundary-layer variant, sgn(s) replaced by sat(s/φ) with "
                "φ = 0.1 rad/s (the controller's default, ours), at h = 1 ms (halving the step "
                f"changes the RMSE by {bl_d:.4f}°): inside the layer the law is a gain ρ/φ = 500/s "
                "on s, so the friction disturbance ξ leaves s ≈ φξ/ρ and e_r1 follows it "
                "(ė_r1 = −λe_r1 + s, λ = 1/s): the error is set by φ and our friction, not by "
-               f"the paper's law; {real}")
-    for j, name, pv in ((3, "elbow flexion/extension", 1.04),
-                        (2, "shoulder internal/external rotation", 0.3)):
+               f"the paper's law; {_REAL}")
+    for j, name, pv in _PASSIVE_JOINTS:
         v = rmse_deg(passive, j)
         why = "" if v <= pv else f"; {v:.2f}° > {pv}°: φ too wide for this joint's friction"
         rows.append(Row(PAPER, f"passive RMSE {name}, project's boundary layer φ = 0.1 rad/s",
@@ -291,43 +370,47 @@ def run(out_dir: Path) -> list[Row]:
                         None, chattering_rms(passive, j), "N·m",
                         note=note_ch + f"; at h = 1 ms; RMS step-to-step change "
                                        f"{torque_step_rms(passive, j):.3g} N·m per step"))
-    _fig_passive(out_dir, passive, sign)
+    return rows
 
-    # ---- window cleaning (Figs 13-15) ---------------------------------------------------
-    win = WindowCleaning()
-    pw = patient_params(**PATIENTS["window"])
-    act = simulate(plant, AANController(mode="active"), win, pw)
-    ass = simulate(plant, AANController(mode="assistive"), win, pw)
+
+def window_rows(r: WindowRuns) -> list[Row]:
+    """The patient's work in both modes, their ratio, peak torques and RMSEs (Figs. 13-15)."""
+    act, ass, inert = r.active, r.assistive, r.inertial_torque_nm
     w_act, w_ass = patient_work(act, [0, 1]), patient_work(ass, [0, 1])
-    inert = spiral_inertial_torque(plant, win)
     note_w = (f"simulated patient (PD follower, ours); a gravity-free arm needs at most "
               f"{inert:.3f} N·m to move along the 40 s spiral (eq 10), so the paper's joules "
               "(and its ±8-15 N·m torques) must include loads the paper's model does not "
               "contain; only the ratio is comparable")
-    rows.append(Row(PAPER, "window cleaning patient work, active mode (K_g = I)", 131.72, w_act,
-                    "J", note=note_w))
-    rows.append(Row(PAPER, "window cleaning patient work, assistive mode (k_sh = k_sv = 1.3)",
-                    109.98, w_ass, "J", note=note_w))
-    rows.append(Row(PAPER, "window cleaning work ratio assistive / active", 109.98 / 131.72,
-                    w_ass / w_act, "1", rel_tol=0.05,
-                    note="ideal amplification divides each torque term of eq 10 by K_g, so a "
-                         "patient tracking the same path needs ≈1/1.3 = 0.77 of the torque; "
-                         "the real patient's 0.835 reflects his own strategy"))
+    rows = [
+        Row(PAPER, "window cleaning patient work, active mode (K_g = I)", 131.72, w_act,
+            "J", note=note_w),
+        Row(PAPER, "window cleaning patient work, assistive mode (k_sh = k_sv = 1.3)",
+            109.98, w_ass, "J", note=note_w),
+        Row(PAPER, "window cleaning work ratio assistive / active", 109.98 / 131.72,
+            w_ass / w_act, "1", rel_tol=0.05,
+            note="ideal amplification divides each torque term of eq 10 by K_g, so a "
+                 "patient tracking the same path needs ≈1/1.3 = 0.77 of the torque; "
+                 "the real patient's 0.835 reflects his own strategy"),
+    ]
     for lab, log, pv in (("active", act, (8.0, 15.0)), ("assistive", ass, (8.0, 10.0))):
         for j, name in ((0, "horizontal ab/adduction"), (1, "flexion/extension")):
             rows.append(Row(PAPER, f"window cleaning peak |patient torque| {name}, {lab}", pv[j],
                             float(np.abs(log["f_h"][:, j]).max()), "N·m", note=note_w))
-    rows.append(Row(PAPER, "max inertial torque of the spiral |M θ̈_d + C θ̇_d| (shoulder)",
-                    None, inert, "N·m"))
-    rows.append(Row(PAPER, "window cleaning RMSE shoulder (sh, sv), active", None,
-                    math.hypot(rmse_deg(act, 0), rmse_deg(act, 1)), "deg"))
-    rows.append(Row(PAPER, "window cleaning RMSE shoulder (sh, sv), assistive", None,
-                    math.hypot(rmse_deg(ass, 0), rmse_deg(ass, 1)), "deg"))
-    _fig_window(out_dir, plant, act, ass)
+    rows += [
+        Row(PAPER, "max inertial torque of the spiral |M θ̈_d + C θ̇_d| (shoulder)",
+            None, inert, "N·m"),
+        Row(PAPER, "window cleaning RMSE shoulder (sh, sv), active", None,
+            math.hypot(rmse_deg(act, 0), rmse_deg(act, 1)), "deg"),
+        Row(PAPER, "window cleaning RMSE shoulder (sh, sv), assistive", None,
+            math.hypot(rmse_deg(ass, 0), rmse_deg(ass, 1)), "deg"),
+    ]
+    return rows
 
-    # ---- assist-as-needed phases (Figs 16-17) -------------------------------------------
-    aan = simulate(plant, AANController(mode="aan", m_a=_ma(plant, task)), task,
-                   patient_params(**PATIENTS["aan"]))
+
+def aan_rows(r: AANRun) -> list[Row]:
+    """eq 24: how often k_s = 1, and that it never is while the patient is at/ahead."""
+    aan = r.log
+    rows: list[Row] = []
     for j, name in ((3, "elbow"), (2, "shoulder rotation")):
         ks = aan["k_s"][:, j]
         lag = aan["xdot"][:, j] * (aan["x_des"][:, j] - aan["x"][:, j])
@@ -337,18 +420,16 @@ def run(out_dir: Path) -> list[Row]:
                         0.0, float(np.sum((ks > 0) & (lag <= 0))), "steps", abs_tol=0.0,
                         note="eq 24: k_s = 1 only if θ̇_h (θ_d − θ_h) > 0"))
         rows.append(Row(PAPER, f"AAN RMSE {name}", None, rmse_deg(aan, j), "deg"))
-    _fig_aan(out_dir, aan)
+    return rows
 
-    # ---- smoothness (THD, Figs 20-21) ---------------------------------------------------
-    n_rep = 6
-    elbow = ClinicalElbow(n_reps=n_rep)
-    ideal = elbow.sample(np.arange(0.0, elbow.duration_s, DT))[:, 3]
-    thd_ideal = thd(ideal, n_rep)
-    logs = {}
+
+def smoothness_rows(r: SmoothnessRuns) -> list[Row]:
+    """§V-D THD of the elbow torque and angle per tremor patient, and of the trajectory."""
+    n_rep = r.n_reps
+    thd_ideal = thd(r.ideal_elbow, n_rep)
+    rows: list[Row] = []
     for sess, pv in (("session5", 555.65e-3), ("session9", 232.06e-3)):
-        lg = simulate(plant, AANController(mode="aan", m_a=_ma(plant, elbow)), elbow,
-                      patient_params(**PATIENTS[sess]))
-        logs[sess] = lg
+        lg = r.logs[sess]
         t_all, t_harm = thd(lg["x"][:, 3], n_rep)
         q_all, _ = thd(lg["f_h"][:, 3], n_rep)
         rows.append(Row(PAPER, f"THD elbow patient torque, {sess}-like patient", pv, q_all, "1",
@@ -361,8 +442,29 @@ def run(out_dir: Path) -> list[Row]:
                              f"{thd_ideal[0]:.4g}"))
     rows.append(Row(PAPER, "THD elbow angle, defined trajectory (no patient)", None,
                     thd_ideal[0], "1"))
-    _fig_thd(out_dir, logs, n_rep)
+    return rows
 
+
+def compare(runs: ChenRuns) -> list[Row]:
+    return (passive_rows(runs.passive) + window_rows(runs.window) + aan_rows(runs.aan)
+            + smoothness_rows(runs.smoothness))
+
+
+def figures(out_dir: Path, plant, runs: ChenRuns) -> None:
+    """Figs. 12-17 and 21."""
+    _fig_passive(out_dir, runs.passive.boundary, runs.passive.sign)
+    _fig_window(out_dir, plant, runs.window.active, runs.window.assistive)
+    _fig_aan(out_dir, runs.aan.log)
+    _fig_thd(out_dir, runs.smoothness.logs, runs.smoothness.n_reps)
+
+
+def run(out_dir: Path) -> list[Row]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plant = NTUHArm()
+    runs = simulate_experiments(plant)
+    rows = compare(runs)
+    figures(out_dir, plant, runs)
     write_reproduction(rows, out_dir)
     return rows
 
@@ -394,7 +496,7 @@ def _fig_passive(out_dir, log, sign):
         ax[2, c].set_xlabel("t (s)")
     ax[2, 0].legend()
     fig.tight_layout()
-    fig.savefig(out_dir / "fig12_passive.png", dpi=100)
+    save_figure(fig, out_dir / "fig12_passive.png", dpi=100)
     plt.close(fig)
 
 
@@ -417,7 +519,7 @@ def _fig_window(out_dir, plant, act, ass):
         a.axis("equal")
     ax[0].legend()
     fig.tight_layout()
-    fig.savefig(out_dir / "fig13_window_path.png", dpi=100)
+    save_figure(fig, out_dir / "fig13_window_path.png", dpi=100)
     plt.close(fig)
     for log, name in ((act, "fig14_window_active.png"), (ass, "fig15_window_assistive.png")):
         fig, ax = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
@@ -430,7 +532,7 @@ def _fig_window(out_dir, plant, act, ass):
             ax[1, c].set_xlabel("t (s)")
         ax[0, 0].legend()
         fig.tight_layout()
-        fig.savefig(out_dir / name, dpi=100)
+        save_figure(fig, out_dir / name, dpi=100)
         plt.close(fig)
 
 
@@ -453,7 +555,7 @@ def _fig_aan(out_dir, log):
         ax[1].set_xlabel("t (s)")
         ax[1].legend()
         fig.tight_layout()
-        fig.savefig(out_dir / fn, dpi=100)
+        save_figure(fig, out_dir / fn, dpi=100)
         plt.close(fig)
 
 
@@ -470,5 +572,5 @@ def _fig_thd(out_dir, logs, n_rep):
         ax[1, c].set_xlabel("Hz")
         ax[1, c].set_title(f"spectrum, THD = {thd(log['x'][:, 3], n_rep)[0]:.3f}")
     fig.tight_layout()
-    fig.savefig(out_dir / "fig21_thd.png", dpi=100)
+    save_figure(fig, out_dir / "fig21_thd.png", dpi=100)
     plt.close(fig)
