@@ -121,3 +121,26 @@ def test_passive_sign_law_step_halving_converges():
     with pytest.raises(RuntimeError, match="not converged"):
         chen.passive_sign_law(NTUHArm(), task, chen.patient_params(**chen.PATIENTS["relaxed"]),
                               tol_deg=1e-6, max_halvings=1)
+
+
+def test_aan_simulate_step_assists_only_while_the_patient_lags():
+    """The AAN simulate step alone on one repetition: eq 24 switches k_s on only while
+    θ̇_h (θ_d − θ_h) > 0, and for this weak patient it does switch on and off."""
+    from rehab_envs.plants.ntuh_arm import NTUHArm
+    from rehab_envs.tasks.spline import ElbowShoulderRotation
+    log = chen.simulate_aan(NTUHArm(), ElbowShoulderRotation(n_reps=1)).log
+    for j in (3, 2):
+        ks = log["k_s"][:, j]
+        lag = log["xdot"][:, j] * (log["x_des"][:, j] - log["x"][:, j])
+        assert not np.any((ks > 0) & (lag <= 0))
+        assert 0.1 < ks.mean() < 0.9
+
+
+def test_window_simulate_step_amplification_lowers_the_patients_work():
+    """The window simulate step alone on a quarter-length spiral: K_g = 1.3 divides every
+    torque term of eq 10, so the patient's work falls to ≈ 1/1.3 of the active mode's."""
+    from rehab_envs.plants.ntuh_arm import NTUHArm
+    from rehab_envs.tasks.spline import WindowCleaning
+    r = chen.simulate_window(NTUHArm(), WindowCleaning(duration_s=10.0, n_turns=0.75))
+    w_act, w_ass = chen.patient_work(r.active, [0, 1]), chen.patient_work(r.assistive, [0, 1])
+    assert w_act > 0 and w_ass / w_act == pytest.approx(1 / 1.3, rel=0.1)

@@ -70,3 +70,28 @@ def test_locked_tests_respect_their_locks():
 def test_bad_duration_raises(tmp_path):
     with pytest.raises(ValueError, match="duration_s"):
         M.run(tmp_path, duration_s=0.1)
+
+
+def test_simulate_step_hand_and_springs_divide_the_motion_as_series_stiffnesses():
+    """The simulate step alone on 1 s. Test 2's lock holds while its springs are loaded;
+    in test 4 the motors (stiff position loops) drive P_Cn through the locked-motor
+    stiffness K_c against the user's 1000 N/m hand, so quasi-statically
+    P_Cn,4 = (K_c + K_h)⁻¹ K_c · (0.3/0.5) P_Cn,1 — about 45 % of the free motion."""
+    v = M.simulate_validation(1.0)
+    assert v.t_s.shape[0] == 1000 and v.sea_gains[0] == pytest.approx(1.0, abs=0.05)
+    assert np.abs(v.test2.states[:, 2:4]).max() == 0.0
+    assert np.ptp(v.test2.f_pot_n, axis=0).min() > 10.0
+    plant = U.UHP()
+    Ks, Kg = M.locked_stiffness(plant)
+    Kc = (Ks + Kg) / plant.params.amplification ** 2
+    Kc = 0.5 * (Kc + Kc.T)
+    free = 0.3 / 0.5 * v.test1.pcn_true_m
+    pred = np.linalg.solve(Kc + 1000.0 * np.eye(2), Kc @ free.T).T
+    held = v.test4.pcn_true_m
+    s = M.SKIP
+
+    def rms(a):
+        return np.sqrt(np.mean(np.sum(a[s:] ** 2, axis=1)))
+
+    assert rms(held - pred) < 0.15 * rms(held)
+    assert 0.3 < rms(held) / rms(free) < 0.6

@@ -49,3 +49,21 @@ def test_reproduction_csv_and_figure(tmp_path):
     need = float(next(r["simulated_value"] for r in table if r["quantity"].startswith("K_p needed")))
     assert 500 < need < 8000
     assert (tmp_path / "peng_figs5-7.png").stat().st_size > 10_000
+
+
+def test_simulate_step_bisects_kp_to_the_claim_and_the_error_scales_as_one_over_kp():
+    """The simulate step alone, with a 6-step bisection: e ≈ D̂⁻¹F_h/K_p, so the K_p that
+    brings max |e| to 1.2 mm is ≈ 500·e(500)/1.2 mm; it is bracketed (meets the claim, one
+    bracket below does not); and leaving the arm out of the model adds an unmodelled load."""
+    iters = 6
+    res = peng.simulate_experiment(bisection_iters=iters)
+
+    def max_err(log):
+        return np.linalg.norm(peng.steady_errors(log), axis=1).max()
+
+    e500 = max_err(res.log)
+    assert res.kp_needed == pytest.approx(500.0 * e500 / peng.ERROR_CLAIM_M, rel=0.25)
+    width = (8000.0 - 500.0) / 2 ** iters
+    assert max_err(peng.run_experiment(kp=res.kp_needed)) <= peng.ERROR_CLAIM_M
+    assert max_err(peng.run_experiment(kp=res.kp_needed - width)) > peng.ERROR_CLAIM_M
+    assert max_err(res.log_no_arm) > 1.5 * e500

@@ -46,3 +46,20 @@ def test_full_reproduction_writes_csv_and_figures(tmp_path):
         assert np.isfinite(r.simulated_value) or r.paper_value is None
     line = [r for r in rows if r.quantity.startswith("line")]
     assert len(line) == 4 and all(np.isfinite(r.simulated_value) for r in line)
+
+
+def test_circle_simulate_step_pulls_in_only_near_the_region_then_rests_on_the_hdr_boundary():
+    """The simulate step alone, 5.5 s of the 10 kHz run: the robot does not move the arm
+    until ‖Δx‖ is within the transitional band just outside a_r, and the constant f_h
+    then leaves the arm on the H-DR boundary (‖Δx‖ ≈ a_h, e_r < 1 mm)."""
+    label = zhang.CIRCLE_RUNS[0][0]
+    res = zhang.simulate_circle(runs=(zhang.CIRCLE_RUNS[0],), duration_s=5.5)[label]
+    assert res["n_done"] == res["t"].size == 55_000
+    dg = res["diag"]
+    a_r, a_h = dg["a_r"][0], dg["a_h"][0]
+    speed = np.linalg.norm(res["xdot"], axis=1)
+    first = np.flatnonzero(speed > 0.01)[0]
+    assert 2.0 < res["t"][first] < 3.0
+    assert dg["dx_norm"][:first].min() > a_r
+    assert dg["dx_norm"][first] < 1.1 * a_r
+    assert dg["e_r"][-1] < 1e-3 and dg["dx_norm"][-1] == pytest.approx(a_h, abs=1e-3)
