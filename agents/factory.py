@@ -1,10 +1,11 @@
 """Environments, algorithms and saved policies from a :class:`rehab_envs.config.Config`.
 
-Why ``DummyVecEnv`` and not ``SubprocVecEnv``: the env's 1 kHz inner loop is a
-numba-compiled kernel (about 0.1 ms of physics per 0.1 s action), so one env step costs
-little more than the Python around it; subprocess workers would add pickling and IPC per
-step that costs more than the step itself, and this machine has two cores anyway. All
-envs therefore run in the training process, one after the other.
+Why not ``SubprocVecEnv``: the env's 1 kHz inner loop is a numba-compiled kernel (0.3-1 ms
+of physics per 0.1 s action), so subprocess workers would add pickling and IPC per step
+comparable to the step itself. Training instead uses the native vector env
+(:mod:`rehab_envs.envs.vector`, ``train.vec_env: native``): all instances in the training
+process, their loops in one compiled call parallel over the cores; ``vec_env: dummy`` is the
+``DummyVecEnv`` of single envs, one after the other (same transitions, slower).
 
 Patients: every reset of a training env draws its ``patient_seed`` from the first
 ``train.train_patients`` seeds of the *training* cohort (``cohort_seeds("train", n)``), the
@@ -53,13 +54,7 @@ def make_env(cfg: Config, render_mode: str | None = None) -> gym.Env:
     """One environment exactly as the config describes it (no patient-cohort wrapper)."""
     import rehab_envs  # noqa: F401  (registers the ids)
 
-    kwargs: dict[str, Any] = dict(patient=cfg.env.patient, backend=cfg.env.backend,
-                                  action_period_s=cfg.env.action_period_s, dt_s=cfg.env.dt_s)
-    if cfg.env.task is not None:
-        kwargs["task"] = cfg.env.task
-    if cfg.env.reward_weights:
-        kwargs["reward_weights"] = dict(cfg.env.reward_weights)
-    kwargs.update(cfg.env.kwargs)
+    kwargs = _env_kwargs(cfg)
     if render_mode is not None:
         kwargs["render_mode"] = render_mode
     return gym.make(gym_id(cfg), **kwargs)
@@ -144,13 +139,46 @@ class DeltaAssistance(gym.ActionWrapper):
         return delta_to_absolute(self._obs, action, self._sl, self._step)
 
 
-def make_vec_env(cfg: Config, split: str, n_envs: int, seed: int, n_patients: int):
-    """``DummyVecEnv`` of ``n_envs`` Monitor-wrapped envs drawing patients from ``split``."""
+def _env_kwargs(cfg: Config) -> dict[str, Any]:
+    kwargs: dict[str, Any] = dict(patient=cfg.env.patient, backend=cfg.env.backend,
+                                  action_period_s=cfg.env.action_period_s, dt_s=cfg.env.dt_s)
+    if cfg.env.task is not None:
+        kwargs["task"] = cfg.env.task
+    if cfg.env.reward_weights:
+        kwargs["reward_weights"] = dict(cfg.env.reward_weights)
+    kwargs.update(cfg.env.kwargs)
+    return kwargs
+
+
+def make_vec_env(cfg: Config, split: str, n_envs: int, seed: int, n_patients: int,
+                 native: bool | None = None):
+    """``n_envs`` envs drawing patients from ``split``, as an SB3 VecEnv.
+
+    ``native`` (default: ``cfg.train.vec_env == "native"``): one
+    :class:`rehab_envs.envs.vector.AssistVectorEnv` whose instances' loops run in one
+    compiled call, behind :class:`agents.native_vec.NativeVecEnv` and ``VecMonitor``;
+    otherwise a ``DummyVecEnv`` of Monitor-wrapped single envs. Both give the same
+    transitions (``tests/test_vector_env.py``).
+    """
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     seeds = patient_seeds(split, n_patients)
     order = "random" if split == "train" else "cycle"
+    if native is None:
+        native = cfg.train.vec_env == "native"
+    if native:
+        import rehab_envs  # noqa: F401  (registers the ids)
+        from agents.native_vec import NativeVecEnv
+
+        vec = gym.make_vec(gym_id(cfg), num_envs=n_envs, vectorization_mode="vector_entry_point",
+                           **_env_kwargs(cfg))
+        delta = None
+        if cfg.train.action_mode == "delta":
+            delta = (assist_slice(vec.envs[0]), delta_step(cfg))
+        venv = VecMonitor(NativeVecEnv(vec, seeds, order, rng_seed=seed, delta=delta))
+        venv.seed(seed)
+        return venv
 
     def one(i: int) -> gym.Env:
         env = CohortPatients(make_env(cfg), seeds, order, rng_seed=seed + 7919 * i)

@@ -29,6 +29,8 @@ for _id, _kwargs in registry.ENVS.items():
         # max_episode_steps: one task at the default 0.1 s action period (the env truncates at
         # the task's end itself; the spec lets Gymnasium tools such as TimeAwareObservation
         # know the horizon). registry_id lets the env merge a user's *_kwargs into defaults.
+        # vector_entry_point: gym.make_vec(id, N) steps N instances in one compiled call
         register(id=_full, entry_point="rehab_envs.envs.assist_env:AssistEnv",
+                 vector_entry_point="rehab_envs.envs.vector:AssistVectorEnv",
                  kwargs=dict(_kwargs, registry_id=_id),
                  max_episode_steps=registry.episode_steps(_id))

@@ -69,7 +69,12 @@ class TrainConfig:
     seed: int = _f(0, ge=0, lt=2**31)
     """Seed of the algorithm, the envs' generators and the training-patient draw."""
     n_envs: int = _f(4, ge=1, le=64)
-    """Number of environments in the DummyVecEnv."""
+    """Number of training environments (instances of the vector env)."""
+    vec_env: str = _f("native", choices=("native", "dummy"))
+    """How the training envs are stepped: ``native`` (one ``AssistVectorEnv``: every
+    instance's loop in one compiled call, parallel over the cores) or ``dummy`` (SB3's
+    ``DummyVecEnv`` of single envs, one after the other). Same transitions, bit for bit;
+    ``native`` is faster. The MuJoCo backend steps instances one by one either way."""
     torch_threads: int = _f(1, ge=1, le=64)
     """``torch.set_num_threads``: the nets are tiny, more threads only add overhead."""
     normalize_obs: bool = True

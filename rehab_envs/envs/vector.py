@@ -1,0 +1,274 @@
+"""``AssistVectorEnv``: N instances of one env whose compiled loops run in one call.
+
+``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` (and plain
+``gym.make_vec(id, N)``: every registered id has this vector entry point) returns one.
+It holds N :class:`~rehab_envs.envs.assist_env.AssistEnv` objects for everything that is
+per-episode Python (patient sampling, metrics, reward, observation) and runs their 1 kHz
+loops — where the time goes — in one numba call parallel over the cores
+(:mod:`rehab_envs.core.batch`).
+
+Equal to N single envs, bit for bit: instance ``i`` *is* the env
+``gym.make(id, **kwargs)`` would build, reset with seed ``seed + i`` (or the i-th of a list of
+seeds), and its loop is the same compiled function on the same inputs; its own generator
+draws its patients and noise. Observations, rewards, terminations and infos are therefore
+those of the N single envs (``tests/test_vector_env.py``); the MuJoCo backend steps the
+instances one after the other (MuJoCo is not called from compiled code).
+
+Gymnasium conventions: ``autoreset_mode`` ``"next_step"`` (default, as ``SyncVectorEnv``),
+``"same_step"`` (the final observation and info in ``infos["final_obs"]`` /
+``infos["final_info"]``) or ``"disabled"`` (reset finished instances yourself with
+``reset(options={"reset_mask": mask})``); ``infos`` is a dict of arrays with ``_key`` masks,
+so ``infos["episode_metrics"]`` holds the episode summary of every instance that finished
+(mask ``infos["_episode_metrics"]``). Extension: ``reset(options=[...])`` takes one options
+dict per instance (e.g. a ``patient_seed`` each).
+"""
+from __future__ import annotations
+
+from copy import deepcopy
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from rehab_envs.core.batch import make_batch_runner
+from rehab_envs.envs.assist_env import AssistEnv
+
+AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
+                   "disabled": AutoresetMode.DISABLED}
+MAX_NUM_ENVS = 4096
+
+
+class AssistVectorEnv(VectorEnv):
+    """N copies of ``AssistEnv(**env_kwargs)`` stepped together (module docstring)."""
+
+    def __init__(self, num_envs: int = 1, *, autoreset_mode: str | AutoresetMode = "next_step",
+                 max_episode_steps: int | None = None, **env_kwargs: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
+                or not 1 <= num_envs <= MAX_NUM_ENVS:
+            raise ValueError(f"num_envs must be an integer in [1, {MAX_NUM_ENVS}], "
+                             f"got {num_envs!r}")
+        if isinstance(autoreset_mode, AutoresetMode):
+            mode = autoreset_mode
+        elif autoreset_mode in AUTORESET_MODES:
+            mode = AUTORESET_MODES[autoreset_mode]
+        else:
+            raise ValueError(f"autoreset_mode must be one of {sorted(AUTORESET_MODES)} (or a "
+                             f"gymnasium AutoresetMode), got {autoreset_mode!r}")
+        if max_episode_steps is not None and (
+                isinstance(max_episode_steps, bool)
+                or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be None or an integer >= 1, "
+                             f"got {max_episode_steps!r}")
+        self.num_envs = int(num_envs)
+        self.envs = [AssistEnv(**deepcopy(env_kwargs)) for _ in range(self.num_envs)]
+        e0 = self.envs[0]
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.metadata = {**e0.metadata, "autoreset_mode": mode}
+        self.render_mode = e0.render_mode
+        self.single_observation_space = e0.observation_space
+        self.single_action_space = e0.action_space
+        self.observation_space = batch_space(e0.observation_space, self.num_envs)
+        self.action_space = batch_space(e0.action_space, self.num_envs)
+        self.backend = e0.backend
+
+        N = self.num_envs
+        n_sub, width = e0._log.shape
+        self._S = np.zeros((N, e0.plant.n_state))
+        self._F = np.zeros((N, e0.plant.dim))
+        self._A = np.zeros((N, e0._lo.shape[0]))
+        self._T0 = np.zeros(N)
+        self._NSUB = np.zeros(N, dtype=np.int64)
+        self._NDONE = np.zeros(N, dtype=np.int64)
+        self._NOISE = np.zeros((N, n_sub, e0._n_noise))
+        self._LOG = np.zeros((N, n_sub, width))
+        # per-instance constants stacked; each instance's log is a row of the stacked log
+        self._TASK_P = np.stack([e._task_p for e in self.envs])
+        self._PLANT_P = np.stack([e._plant_p for e in self.envs])
+        self._MODEL_P = np.stack([e._model_p for e in self.envs])
+        self._CTRL_P = np.stack([e._ctrl_p for e in self.envs])
+        for i, e in enumerate(self.envs):
+            e._log = self._LOG[i]
+        self._stacked: dict[str, np.ndarray] = {}   # _ctrl_mem, _pat_p, _pat_mem rows
+        self._batch = make_batch_runner(e0._loop) if self.backend == "analytic" else None
+        self._obs = np.zeros((N,) + e0.observation_space.shape, dtype=np.float32)
+        self._autoreset = np.zeros(N, dtype=bool)
+        self._ever_reset = np.zeros(N, dtype=bool)
+        self.closed = False
+
+    # -- per-instance pieces (also the SB3 adapter's API, agents/native_vec.py) ------------
+    def reset_instance(self, i: int, seed: int | None = None, options: dict | None = None):
+        """Reset instance ``i`` as ``AssistEnv.reset`` does; returns ``(obs, info)``."""
+        e = self.envs[i]
+        obs, info = e.reset(seed=seed, options=options)
+        self._bind_memory(i)
+        self._ever_reset[i] = True
+        self._autoreset[i] = False
+        self._obs[i] = obs
+        return obs, info
+
+    def _bind_memory(self, i: int) -> None:
+        """Make instance ``i``'s episode arrays (controller memory, patient parameters and
+        memory) views of rows of the stacked ones: the loop updates the memories in place,
+        so the instance and the batch share them.
+
+        Rows are as long as the longest instance's array, zero-padded: a patient's delay
+        buffer is sized by its reaction delay, so memories differ in length between patients.
+        The kernels index their memory through sizes held in their parameter arrays (the
+        kernel ABI, docs/architecture.md), never through the memory's own length, so the
+        padding is never read; the instance itself keeps a view of exactly its own length.
+        """
+        e = self.envs[i]
+        for name in ("_ctrl_mem", "_pat_p", "_pat_mem"):
+            value = getattr(e, name)
+            if value.ndim != 1:
+                raise RuntimeError(f"instance {i}: {name} must be 1-D to be batched, has shape "
+                                   f"{value.shape}")
+            stacked = self._stacked.get(name)
+            if stacked is None or value.shape[0] > stacked.shape[1]:
+                width = value.shape[0] if stacked is None else max(value.shape[0],
+                                                                   stacked.shape[1] * 3 // 2)
+                grown = np.zeros((self.num_envs, width))
+                if stacked is not None:      # keep the other instances' live arrays
+                    for j, other in enumerate(self.envs):
+                        live = getattr(other, name, None)
+                        if j != i and live is not None and self._ever_reset[j]:
+                            grown[j, :live.shape[0]] = live
+                            setattr(other, name, grown[j, :live.shape[0]])
+                self._stacked[name] = stacked = grown
+            stacked[i, :] = 0.0
+            stacked[i, :value.shape[0]] = value
+            setattr(e, name, stacked[i, :value.shape[0]])
+
+    def step_instances(self, actions, active) -> list:
+        """Step the instances where ``active`` is true with their row of ``actions``; the
+        others are left alone. Returns, per instance, ``(obs, reward, terminated, truncated,
+        info)`` or None (inactive). No autoreset."""
+        N = self.num_envs
+        actions = np.asarray(actions)
+        if actions.shape[0] != N:
+            raise ValueError(f"actions must have {N} rows (one per instance), got shape "
+                             f"{actions.shape}")
+        out: list = [None] * N
+        pending = []
+        self._NSUB[:] = 0
+        for i in range(N):
+            if not active[i]:
+                continue
+            e = self.envs[i]
+            n, noise, _, clipped = e._begin_step(actions[i])
+            pending.append((i, n, noise, clipped))
+        if self.backend == "analytic":
+            for i, n, noise, _ in pending:
+                e = self.envs[i]
+                self._S[i] = e._s
+                self._F[i] = e._F_prev
+                self._A[i] = e._assist
+                self._T0[i] = e._t
+                self._NSUB[i] = n
+                self._NOISE[i, :n] = noise
+            if pending:
+                self._batch.run_batch(self._S, self._T0, self.envs[0].dt_s, self._NSUB, self._A,
+                                      self._TASK_P, self._PLANT_P, self._MODEL_P, self._CTRL_P,
+                                      self._stacked["_ctrl_mem"], self._stacked["_pat_p"],
+                                      self._stacked["_pat_mem"], self._NOISE,
+                                      self.envs[0]._n_pnoise, self._F, self._LOG, self._NDONE)
+            for i, n, _, clipped in pending:
+                out[i] = self.envs[i]._end_step(self._S[i].copy(), self._F[i].copy(),
+                                                int(self._NDONE[i]), n, clipped)
+        else:
+            for i, n, noise, clipped in pending:
+                e = self.envs[i]
+                s, F_prev, done = e._run_mujoco(n, noise, e._log[:n])
+                out[i] = e._end_step(s, F_prev, done, n, clipped)
+        if self.max_episode_steps is not None:
+            for i, _, _, _ in pending:
+                obs, r, term, trunc, info = out[i]
+                e = self.envs[i]
+                if not (term or trunc) and e._n_steps >= self.max_episode_steps:
+                    # an outer time limit, as gym.make's TimeLimit; the summary says so
+                    e._done = True
+                    info = {**info, "episode_metrics": e.episode_metrics(completed=False)}
+                    out[i] = (obs, r, term, True, info)
+        return out
+
+    # -- Gymnasium VectorEnv API ----------------------------------------------------------------
+    def reset(self, *, seed: int | list | None = None, options: dict | list | None = None):
+        N = self.num_envs
+        if seed is None:
+            seeds = [None] * N
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(N)]
+        elif isinstance(seed, (list, tuple)) and len(seed) == N:
+            seeds = list(seed)
+        else:
+            raise ValueError(f"seed must be None, an int (instance i gets seed + i) or a list "
+                             f"of {N} seeds, got {seed!r}")
+        mask = np.ones(N, dtype=bool)
+        if isinstance(options, (list, tuple)):
+            if len(options) != N:
+                raise ValueError(f"options as a list needs one dict per instance ({N}), got "
+                                 f"{len(options)}")
+            per = [None if o is None else dict(o) for o in options]
+        elif options is None or isinstance(options, dict):
+            options = dict(options or {})
+            if "reset_mask" in options:
+                mask = options.pop("reset_mask")
+                if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_
+                        and mask.shape == (N,) and mask.any()):
+                    raise ValueError(f"options['reset_mask'] must be a numpy bool array of "
+                                     f"shape ({N},) with at least one True, got {mask!r}")
+            per = [options or None] * N
+        else:
+            raise ValueError(f"options must be None, a dict or a list of {N} dicts, got "
+                             f"{type(options).__name__}")
+        infos: dict = {}
+        for i in range(N):
+            if mask[i]:
+                _, info = self.reset_instance(i, seeds[i], per[i])
+                infos = self._add_info(infos, info, i)
+        return self._obs.copy(), infos
+
+    def step(self, actions):
+        if not self._ever_reset.all():
+            raise RuntimeError("call reset() before step()")
+        mode = self.metadata["autoreset_mode"]
+        N = self.num_envs
+        if mode == AutoresetMode.NEXT_STEP:
+            resetting = self._autoreset.copy()
+        else:
+            resetting = np.zeros(N, dtype=bool)
+            if mode == AutoresetMode.DISABLED and self._autoreset.any():
+                raise RuntimeError(f"autoreset_mode 'disabled': instances "
+                                   f"{np.flatnonzero(self._autoreset).tolist()} finished; reset "
+                                   f"them with reset(options={{'reset_mask': mask}}) first")
+        results = self.step_instances(actions, ~resetting)
+        infos: dict = {}
+        rewards = np.zeros(N)
+        terminated = np.zeros(N, dtype=bool)
+        truncated = np.zeros(N, dtype=bool)
+        for i in range(N):
+            if resetting[i]:
+                _, info = self.reset_instance(i)
+            else:
+                obs, rewards[i], terminated[i], truncated[i], info = results[i]
+                self._obs[i] = obs
+                self._autoreset[i] = terminated[i] or truncated[i]
+                if mode == AutoresetMode.SAME_STEP and self._autoreset[i]:
+                    infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                    _, info = self.reset_instance(i)
+            infos = self._add_info(infos, info, i)
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def render(self):
+        """One frame per instance (``render_mode="rgb_array"``), as ``SyncVectorEnv``."""
+        return tuple(e.render() for e in self.envs)
+
+    def episode_metrics(self, i: int, completed: bool | None = None) -> dict[str, float]:
+        """Instance ``i``'s episode summary so far (``AssistEnv.episode_metrics``)."""
+        return self.envs[i].episode_metrics(completed)
+
+    def close_extras(self, **kwargs):
+        for e in self.envs:
+            e.close()
