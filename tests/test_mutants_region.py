@@ -21,7 +21,8 @@ import pytest
 from rehab_envs.controllers import region
 from rehab_envs.controllers.region import RegionController
 
-PLANT = SimpleNamespace(dim=2, coord_unit="m", name="point")   # no regressor: exact model
+PLANT = SimpleNamespace(dim=2, coord_unit="m", name="point",   # no regressor: exact model
+                        theta=lambda: np.zeros(0))        # (Plant.theta's default)
 CTRL = RegionController("simulation", beta=0.3)                # β > 0: f_h ∥ −s_x is retained
 A_H = CTRL.cfg["a_h_m"]
 A_R = CTRL.radii()[1]
