@@ -6,9 +6,13 @@ Prints, per environment id:
 - raw ``mujoco.mj_step`` of the plant's MJCF (RK4 as the backend uses it, and Euler);
 - the compiled loop alone (``loop.run`` over one action period, no Python in between);
 - a single ``gym.make`` env used interactively, analytic and mujoco backends;
-- the envs as ``train.py`` runs them (``DummyVecEnv`` of 4 Monitor-wrapped envs +
-  ``VecNormalize``), analytic backend;
-each as µs per 1 kHz step and env (action) steps per second. Timings are medians of 3
+- the envs as ``train.py`` runs them (``VecNormalize`` over 4 envs: the ``DummyVecEnv`` of
+  Monitor-wrapped single envs, and the native vector env behind ``NativeVecEnv``);
+- the Gymnasium vector env alone at N = 1, 4, 16, 64 instances;
+- PPO with the env's config (``--ppo-steps`` env steps of ``model.learn``), both VecEnvs;
+as one Markdown table: µs per 1 kHz step, env (action) steps per second, and the ratios
+the speed issue sets goals for (loop / Euler ``mj_step``, MuJoCo backend / RK4 ``mj_step``,
+vector env at N = 16 / ``DummyVecEnv(4)``). Timings are medians of 3
 repeats; the machine is shared, so run it on an idle machine and quote the numbers, never
 assert on them in tests.
 """
@@ -72,10 +76,17 @@ def bench_single(env_id, backend, seconds):
     return per_step, env.unwrapped.n_substeps
 
 
-def bench_vec(env_id, seconds, n_envs=4):
+def bench_vec(env_id, seconds, n_envs=4, native=False):
+    """``train.py``'s stack: VecNormalize over DummyVecEnv(Monitor(env)) or over
+    VecMonitor(NativeVecEnv(AssistVectorEnv)); seconds per env step."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-    venv = VecNormalize(DummyVecEnv([lambda: Monitor(gym.make(env_id)) for _ in range(n_envs)]))
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
+    if native:
+        from agents.native_vec import NativeVecEnv
+        vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")
+        venv = VecNormalize(VecMonitor(NativeVecEnv(vec, list(range(100)))))
+    else:
+        venv = VecNormalize(DummyVecEnv([lambda: Monitor(gym.make(env_id)) for _ in range(n_envs)]))
     venv.seed(0)
     venv.reset()
     acts = np.zeros((n_envs,) + venv.action_space.shape, dtype=np.float32)
@@ -84,6 +95,34 @@ def bench_vec(env_id, seconds, n_envs=4):
         venv.step(acts)
     per_vec_step = median_rate(step, seconds)
     return per_vec_step / n_envs
+
+
+def bench_vector_env(env_id, seconds, n_envs):
+    """The Gymnasium vector env alone (next-step autoreset); seconds per env step."""
+    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    acts = np.zeros((n_envs,) + venv.single_action_space.shape, dtype=np.float32)
+
+    def step():
+        venv.step(acts)
+    return median_rate(step, seconds) / n_envs
+
+
+def bench_ppo(short, timesteps, vec_env):
+    """PPO of the env's config (its n_envs, n_steps, epochs…) for ``timesteps``: env steps
+    per second of ``model.learn`` wall time (no evaluation, no checkpoints)."""
+    import torch
+    from agents.factory import make_model, make_vec_env, wrap_normalize
+    from rehab_envs.config import load_config, parse_set_args, with_overrides
+    cfg = with_overrides(load_config(f"configs/{short}.yaml"),
+                         parse_set_args([f"train.vec_env={vec_env}"]))
+    torch.set_num_threads(cfg.train.torch_threads)
+    venv = wrap_normalize(cfg, make_vec_env(cfg, "train", cfg.train.n_envs, 0, 100), True)
+    model = make_model(cfg, venv, None)
+    model.learn(total_timesteps=cfg.ppo.n_steps * cfg.train.n_envs)   # warm-up rollout
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=timesteps, reset_num_timesteps=False)
+    return timesteps / (time.perf_counter() - t0)
 
 
 def bench_loop_only(env_id, seconds):
@@ -99,36 +138,45 @@ def bench_loop_only(env_id, seconds):
     return median_rate(run, seconds) / n
 
 
+VECTOR_N = (1, 4, 16, 64)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=2.0, help="timing window per measurement")
     ap.add_argument("--env", nargs="*", default=None,
                     help=f"env ids without namespace (default: all of {list(registry.ENVS)})")
+    ap.add_argument("--ppo-steps", type=int, default=20480,
+                    help="PPO env steps timed per env and VecEnv kind (0: skip PPO)")
     args = ap.parse_args(argv)
     ids = args.env or list(registry.ENVS)
     us = 1e6
-    print(f"{'env':<20} {'measurement':<44} {'µs/1kHz step':>13} {'env steps/s':>12}")
+    head = ["env", "mj_step Euler / RK4 µs", "compiled loop µs", "loop / Euler",
+            "single analytic µs", "single mujoco µs", "mujoco / RK4",
+            "train.py dummy(4) steps/s", "train.py native(4) steps/s",
+            *(f"vector N={n} steps/s" for n in VECTOR_N), "N=16 / dummy(4)",
+            "PPO dummy steps/s", "PPO native steps/s"]
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
     for short in ids:
         env_id = f"rehab_envs/{short}"
         probe = gym.make(env_id).unwrapped
         probe.reset(seed=0)
         n = probe.n_substeps
         mj = bench_mj_step(probe, args.seconds)
-        rows = [("raw mj_step (RK4, the backend's integrator)", mj["rk4"], None),
-                ("raw mj_step (Euler)", mj["euler"], None),
-                ("compiled loop only (loop.run)", bench_loop_only(env_id, args.seconds), None)]
-        for backend in ("analytic", "mujoco"):
-            per, n = bench_single(env_id, backend, args.seconds)
-            rows.append((f"single gym.make env, {backend}", per / n, 1.0 / per))
-        per = bench_vec(env_id, args.seconds)
-        rows.append(("as train.py runs it: DummyVecEnv(4)+VecNormalize", per / n, 1.0 / per))
-        for name, per_substep, sps in rows:
-            sps_txt = f"{sps:12.0f}" if sps else " " * 12
-            print(f"{short:<20} {name:<44} {per_substep * us:13.2f} {sps_txt}")
-        base = mj["euler"]
-        print(f"{short:<20} ratios to raw Euler mj_step: single analytic "
-              f"{rows[3][1] / base:.2f}x, train.py way {rows[5][1] / base:.2f}x; "
-              f"to RK4 mj_step: {rows[3][1] / mj['rk4']:.2f}x, {rows[5][1] / mj['rk4']:.2f}x")
+        loop = bench_loop_only(env_id, args.seconds)
+        ana, _ = bench_single(env_id, "analytic", args.seconds)
+        muj, _ = bench_single(env_id, "mujoco", args.seconds)
+        dummy = bench_vec(env_id, args.seconds)
+        native = bench_vec(env_id, args.seconds, native=True)
+        vec = [bench_vector_env(env_id, args.seconds, k) for k in VECTOR_N]
+        ppo = (["", ""] if args.ppo_steps <= 0 else
+               [f"{bench_ppo(short, args.ppo_steps, v):.0f}" for v in ("dummy", "native")])
+        row = [short, f"{mj['euler'] * us:.2f} / {mj['rk4'] * us:.2f}", f"{loop * us:.2f}",
+               f"{loop / mj['euler']:.2f}x", f"{ana / n * us:.2f}", f"{muj / n * us:.2f}",
+               f"{muj / n / mj['rk4']:.2f}x", f"{1 / dummy:.0f}", f"{1 / native:.0f}",
+               *(f"{1 / v:.0f}" for v in vec), f"{dummy / vec[2]:.2f}x", *ppo]
+        print("| " + " | ".join(row) + " |", flush=True)
 
 
 if __name__ == "__main__":

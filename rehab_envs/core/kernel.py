@@ -160,9 +160,9 @@ def control_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p
     log_row[0] = t
     o = 1
     for blk in (x, xd, des, f_h, f_meas, F_cmd, F_eff, G, u, cdiag, pdiag):
-        n = blk.shape[0]
-        log_row[o:o + n] = blk
-        o += n
+        for j in range(blk.shape[0]):
+            log_row[o + j] = blk[j]
+        o += blk.shape[0]
     return u, f_h, F_eff
 
 
@@ -171,18 +171,38 @@ def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pa
         noise, n_pat_noise, F_prev, log):
     # Returns (s, F_prev, n_done); stops early (n_done < n_sub) on a non-finite state and
     # returns the last finite one, so the env can terminate instead of propagating NaN.
+    # RK4 written element by element into two work arrays: the same operations in the same
+    # order as s + 0.5*dt*k1 … s + (dt/6)*(k1 + 2 k2 + 2 k3 + k4), without allocating the
+    # ~12 temporaries of the array expressions every step.
+    n_s = s.shape[0]
+    s = s.copy()
+    tmp = np.empty(n_s)
+    s_new = np.empty(n_s)
+    h2 = 0.5 * dt
+    h6 = dt / 6.0
     for k in range(n_sub):
         t = t0 + k * dt
         u, f_h, F_eff = control_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem,
                                      pat_p, pat_mem, noise[k], n_pat_noise, F_prev, dt, log[k])
         k1 = plant_deriv(s, u, f_h, plant_p)
-        k2 = plant_deriv(s + 0.5 * dt * k1, u, f_h, plant_p)
-        k3 = plant_deriv(s + 0.5 * dt * k2, u, f_h, plant_p)
-        k4 = plant_deriv(s + dt * k3, u, f_h, plant_p)
-        s_new = s + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        if not np.all(np.isfinite(s_new)):
+        for j in range(n_s):
+            tmp[j] = s[j] + h2 * k1[j]
+        k2 = plant_deriv(tmp, u, f_h, plant_p)
+        for j in range(n_s):
+            tmp[j] = s[j] + h2 * k2[j]
+        k3 = plant_deriv(tmp, u, f_h, plant_p)
+        for j in range(n_s):
+            tmp[j] = s[j] + dt * k3[j]
+        k4 = plant_deriv(tmp, u, f_h, plant_p)
+        finite = True
+        for j in range(n_s):
+            v = s[j] + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            s_new[j] = v
+            if not np.isfinite(v):
+                finite = False
+        if not finite:
             return s, F_prev, k
-        s = s_new
+        s[:] = s_new
         F_prev = F_eff
     return s, F_prev, n_sub
 """

@@ -123,6 +123,30 @@ def _build(table: dict, spec, what: str, kwargs: dict | None):
     return spec
 
 
+def _mean(v: np.ndarray) -> float:
+    """``float(np.mean(v))`` of a short vector, bit for bit, at a fraction of the cost:
+    numpy reduces one or two elements exactly as ``v[0]`` and ``v[0] + v[1]``."""
+    if v.shape[0] == 1:
+        return float(v[0])
+    if v.shape[0] == 2:
+        return float((v[0] + v[1]) / 2.0)
+    return float(np.mean(v))
+
+
+def _compiled_entry(dispatcher, args):
+    """The machine-code entry of ``dispatcher`` for exactly these argument types, or the
+    dispatcher itself if that signature is not compiled yet.
+
+    Calling a numba dispatcher costs a type lookup of every argument (a few µs for the
+    loop's 15), which the MuJoCo backend paid at every 1 ms step; the entry point of an
+    already-compiled signature skips it. Only valid while the argument types stay the same,
+    which the per-substep loop guarantees (the same arrays, rows of the same arrays).
+    """
+    from numba import typeof
+    cres = dispatcher.overloads.get(tuple(typeof(a) for a in args))
+    return dispatcher if cres is None else cres.entry_point
+
+
 class AssistEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
     _view_angles = (-150.0, -15.0)   # azimuth, elevation (deg) of the free camera, 3-D plants
@@ -242,6 +266,7 @@ class AssistEnv(gym.Env):
         self._log = np.zeros((self.n_substeps, self.layout.width))
         self._lo = np.asarray(self.controller.assist_low, float)
         self._hi = np.asarray(self.controller.assist_high, float)
+        self._span = self._hi - self._lo
         k = self._lo.shape[0]
         self._cap = float(np.linalg.norm(self.plant.human_capacity))
         # the patient's *own* work: a patient that reports its voluntary power (without
@@ -298,13 +323,19 @@ class AssistEnv(gym.Env):
                 ("last_robot_power", 1, "W")]
 
     def action_to_physical(self, action) -> np.ndarray:
+        return self._to_physical(self._checked_action(action))
+
+    def _checked_action(self, action) -> np.ndarray:
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != self._lo.shape:
             raise ValueError(f"action must have shape {self._lo.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {a.tolist()}")
-        a = np.clip(a, -1.0, 1.0)
-        return self._lo + 0.5 * (a + 1.0) * (self._hi - self._lo)
+        return a
+
+    def _to_physical(self, a: np.ndarray) -> np.ndarray:
+        # np.minimum/np.maximum = np.clip on finite values, without np.clip's wrapper cost
+        return self._lo + 0.5 * (np.minimum(np.maximum(a, -1.0), 1.0) + 1.0) * self._span
 
     def physical_to_action(self, values) -> np.ndarray:
         v = np.asarray(values, dtype=float).reshape(-1)
@@ -389,18 +420,18 @@ class AssistEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._done:
             raise RuntimeError("episode is over: call reset() before step()")
-        target = self.action_to_physical(action)
-        a_in = np.asarray(action, dtype=float).reshape(-1)
-        clipped = bool(np.any(np.abs(a_in) > 1.0))
+        a_in = self._checked_action(action)
+        target = self._to_physical(a_in)
+        clipped = bool((np.abs(a_in) > 1.0).any())
         if self.assist_rate_limit is not None and self._n_steps > 0:
             # rate-limited assistance (*ours*): at most assist_rate_limit of the range per
             # second; the first action of an episode sets the level directly
-            step = self.assist_rate_limit * self.action_period_s * (self._hi - self._lo)
-            target = np.clip(target, self._assist - step, self._assist + step)
+            step = self.assist_rate_limit * self.action_period_s * self._span
+            target = np.minimum(np.maximum(target, self._assist - step), self._assist + step)
         prev = self._assist
         self._assist = target
-        self._tv += float(np.mean(np.abs(self._assist - prev) / (self._hi - self._lo))) \
-            if self._n_steps > 0 else 0.0
+        if self._n_steps > 0:
+            self._tv += _mean(np.abs(self._assist - prev) / self._span)
         n = min(self.n_substeps, max(1, int(round((self.task.duration_s - self._t) / self.dt_s))))
         noise = (self.np_random.standard_normal((n, self._n_noise)) if self._n_noise
                  else np.zeros((n, 0)))
@@ -409,7 +440,7 @@ class AssistEnv(gym.Env):
     def _end_step(self, s, F_prev, done, n, clipped):
         """Everything after the loop ran ``done`` of ``n`` substeps: state, metrics, reward,
         observation and info of the step."""
-        blown = done < n or not np.all(np.isfinite(s))
+        blown = done < n or not np.isfinite(s).all()
         log = self._log[:done]
         blk = self.layout.split(log)
         self._s, self._F_prev = s, F_prev
@@ -419,7 +450,7 @@ class AssistEnv(gym.Env):
         x, _ = self.plant.kernels.observe(self._s, self._plant_p)
         outside = not self.plant.contains(x)
         safety = self._safety_events(blk) + int(blown) + int(outside)
-        level = float(np.mean((self._assist - self._lo) / (self._hi - self._lo)))
+        level = _mean((self._assist - self._lo) / self._span)
         stats = self._acc.add(log, self.plant.dim, self.error_tolerance, self._assist, level,
                               safety)
         if self._vol_col is not None:
@@ -430,13 +461,14 @@ class AssistEnv(gym.Env):
                 self._diag_sums[key] = self._diag_sums.get(key, 0.0) + v
         self._last = stats
         terms = self._reward_terms(stats, safety)
+        weighted = {k: float(getattr(self.weights, k) * v) for k, v in terms.items()}
         reward = float(sum(getattr(self.weights, k) * v for k, v in terms.items()))
         terminated = bool(blown or outside)
         truncated = bool(not terminated and self._t >= self.task.duration_s - 1e-9)
         self._n_steps += 1
         des = self.task.desired(self._t, self._task_p)
         # plain floats and small arrays: vector envs deep-copy every info dict
-        info = {"reward_terms": {k: float(getattr(self.weights, k) * v) for k, v in terms.items()},
+        info = {"reward_terms": weighted,
                 "metrics": {"x": x, "x_des": des[:self.plant.dim].copy(),
                             "assist": self._assist.copy(), "assist_level": level,
                             f"error_{self._acc.u}": float(np.linalg.norm(des[:self.plant.dim] - x)),
@@ -444,7 +476,7 @@ class AssistEnv(gym.Env):
                             "action_clipped": clipped,
                             **{k: float(v) for k, v in stats.items()}}}
         obs = self._obs()
-        if not np.all(np.isfinite(obs)):
+        if not np.isfinite(obs).all():
             # a non-finite state or measurement ends the episode; it is reported, not hidden
             terminated, truncated = True, False
             obs = np.where(np.isfinite(obs), obs, 0.0).astype(np.float32)
@@ -495,17 +527,22 @@ class AssistEnv(gym.Env):
     def _run_mujoco(self, n, noise, log):
         import mujoco
         model, data = self._mj
-        step = self._loop.control_step
         s, F_prev = self._s, self._F_prev
+        t0, dt = self._t, self.dt_s
+        assist, task_p, plant_p, model_p = self._assist, self._task_p, self._plant_p, self._model_p
+        ctrl_p, ctrl_mem, pat_p, pat_mem = self._ctrl_p, self._ctrl_mem, self._pat_p, self._pat_mem
+        n_pn = self._n_pnoise
+        apply, state, mj_step = self.plant.mujoco_apply, self.plant.mujoco_state, mujoco.mj_step
+        step = _compiled_entry(self._loop.control_step,
+                               (t0, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
+                                pat_mem, noise[0], n_pn, F_prev, dt, log[0]))
         for i in range(n):
-            u, f_h, F_eff = step(self._t + i * self.dt_s, s, self._assist, self._task_p,
-                                 self._plant_p, self._model_p, self._ctrl_p, self._ctrl_mem,
-                                 self._pat_p, self._pat_mem, noise[i], self._n_pnoise, F_prev,
-                                 self.dt_s, log[i])
-            self.plant.mujoco_apply(model, data, u, f_h)
-            mujoco.mj_step(model, data)
-            s_new = self.plant.mujoco_state(model, data)
-            if not np.all(np.isfinite(s_new)):
+            u, f_h, F_eff = step(t0 + i * dt, s, assist, task_p, plant_p, model_p, ctrl_p,
+                                 ctrl_mem, pat_p, pat_mem, noise[i], n_pn, F_prev, dt, log[i])
+            apply(model, data, u, f_h)
+            mj_step(model, data)
+            s_new = state(model, data)
+            if not np.isfinite(s_new).all():
                 return s, F_prev, i
             s, F_prev = s_new, F_eff
         return s, F_prev, n
@@ -551,7 +588,7 @@ class AssistEnv(gym.Env):
         x, xd = self.plant.kernels.observe(self._s, self._plant_p)
         T = getattr(self.task, "period_s", self.task.duration_s)
         ph = 2.0 * np.pi * self._t / T
-        a_norm = 2.0 * (self._assist - self._lo) / (self._hi - self._lo) - 1.0
+        a_norm = 2.0 * (self._assist - self._lo) / self._span - 1.0
         obs = np.concatenate([des[:m] - x, des[m:2 * m] - xd, des[m:2 * m], self._f_meas, a_norm,
                               [np.sin(ph), np.cos(ph), self._t / self.task.duration_s,
                                self._last["rms_error"], self._last["patient_power"],
