@@ -36,6 +36,7 @@ train:
   timesteps: 100000
   seed: 0
   n_envs: 4
+  vec_env: native          # one vector env, every instance's loop in one compiled call (dummy: DummyVecEnv)
   torch_threads: 1
   normalize_obs: true
   normalize_reward: true

@@ -66,7 +66,8 @@ def toy(monkeypatch):
 
 def _config(tmp_path, algo="ppo", **train_kw) -> Path:
     tr = dict(algo=algo, timesteps=160, n_envs=2, checkpoint_freq=64, eval_freq=32,
-              eval_episodes=2, train_patients=20, progress_bar=False)
+              eval_episodes=2, train_patients=20, progress_bar=False,
+              vec_env="dummy")  # the stand-in env is not an AssistEnv
     tr.update(train_kw)
     data = {"train": tr, "ppo": dict(n_steps=16, batch_size=16, n_epochs=2, net_arch=[8]),
             "sac": dict(learning_starts=20, batch_size=16, net_arch=[8], buffer_size=1000)}
