@@ -51,8 +51,25 @@ def run_batch(S, T0, dt, N_SUB, ASSIST, TASK_P, PLANT_P, MODEL_P, CTRL_P, CTRL_M
 _BATCHES: dict = {}
 
 
+def _choose_threading_layer() -> None:
+    """Numba's own ``workqueue`` thread pool for the batch, unless the user chose a layer.
+
+    Measured (PPO on FiveBarCT-v0, 4 instances): with numba's OpenMP layer, which shares
+    libgomp with torch, PPO's gradient updates ran 15x slower (107 s instead of 7 s per
+    20k steps) — the two thread pools fight over the cores. Workqueue threads sleep between
+    batches. Set ``NUMBA_THREADING_LAYER`` yourself to override; this runs once, when the
+    first vector env is built (numba fixes the layer at its first parallel launch).
+    """
+    import os
+
+    import numba
+    if not os.environ.get("NUMBA_THREADING_LAYER") and numba.config.THREADING_LAYER == "default":
+        numba.config.THREADING_LAYER = "workqueue"
+
+
 def make_batch_runner(loop_module):
     """The batch module (with ``run_batch``) over a loop module from ``make_runner``."""
+    _choose_threading_layer()
     name = loop_module.__name__
     if name in _BATCHES:
         return _BATCHES[name]

@@ -21,6 +21,11 @@ Gymnasium conventions: ``autoreset_mode`` ``"next_step"`` (default, as ``SyncVec
 so ``infos["episode_metrics"]`` holds the episode summary of every instance that finished
 (mask ``infos["_episode_metrics"]``). Extension: ``reset(options=[...])`` takes one options
 dict per instance (e.g. a ``patient_seed`` each).
+
+Threads: ``num_threads`` (default: every core numba may use, at most N) run the batch;
+``num_threads=1`` runs it on the calling thread. Numba's ``workqueue`` layer is chosen
+unless ``NUMBA_THREADING_LAYER`` says otherwise (:mod:`rehab_envs.core.batch`: its OpenMP
+layer slowed torch down 15x).
 """
 from __future__ import annotations
 
@@ -28,6 +33,7 @@ from copy import deepcopy
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -44,7 +50,8 @@ class AssistVectorEnv(VectorEnv):
     """N copies of ``AssistEnv(**env_kwargs)`` stepped together (module docstring)."""
 
     def __init__(self, num_envs: int = 1, *, autoreset_mode: str | AutoresetMode = "next_step",
-                 max_episode_steps: int | None = None, **env_kwargs: Any):
+                 max_episode_steps: int | None = None, num_threads: int | None = None,
+                 **env_kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
                 or not 1 <= num_envs <= MAX_NUM_ENVS:
             raise ValueError(f"num_envs must be an integer in [1, {MAX_NUM_ENVS}], "
@@ -61,7 +68,14 @@ class AssistVectorEnv(VectorEnv):
                 or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be None or an integer >= 1, "
                              f"got {max_episode_steps!r}")
+        if num_threads is not None and (
+                isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer))
+                or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS):
+            raise ValueError(f"num_threads must be None (all {numba.config.NUMBA_NUM_THREADS} "
+                             f"cores numba may use) or an integer in [1, "
+                             f"{numba.config.NUMBA_NUM_THREADS}], got {num_threads!r}")
         self.num_envs = int(num_envs)
+        self.num_threads = min(self.num_envs, int(num_threads or numba.config.NUMBA_NUM_THREADS))
         self.envs = [AssistEnv(**deepcopy(env_kwargs)) for _ in range(self.num_envs)]
         e0 = self.envs[0]
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
@@ -169,6 +183,7 @@ class AssistVectorEnv(VectorEnv):
                 self._NSUB[i] = n
                 self._NOISE[i, :n] = noise
             if pending:
+                numba.set_num_threads(self.num_threads)
                 self._batch.run_batch(self._S, self._T0, self.envs[0].dt_s, self._NSUB, self._A,
                                       self._TASK_P, self._PLANT_P, self._MODEL_P, self._CTRL_P,
                                       self._stacked["_ctrl_mem"], self._stacked["_pat_p"],
