@@ -10,10 +10,13 @@ import os
 
 from gymnasium.envs.registration import register, registry as _gym_registry
 
-from rehab_envs.core.cache import configure_numba_cache
+from rehab_envs.core.cache import install_locator
 
-# before any kernel module is imported: numba's cache keyed by the package's sources
-configure_numba_cache()
+# Before any kernel is decorated (numba picks a function's cache locator then): this
+# package's kernels are cached under <cache root>/numba, keyed on the sources they use.
+# The locator claims only this package's files and its generated loops; numba.config is
+# left alone (see rehab_envs/core/cache.py).
+install_locator()
 
 from rehab_envs import registry  # noqa: E402
 
