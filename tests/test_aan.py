@@ -5,6 +5,7 @@ import pytest
 from rehab_envs.core.kernel import rk4_step as rk4
 from rehab_envs.controllers.aan import AANController, aan_control, mode_preset
 from rehab_envs.plants.ntuh_arm import NTUHArm
+from rehab_envs.plants.rrr import RRR
 from rehab_envs.tasks.spline import ElbowShoulderRotation, ViaPointTrajectory
 
 DT = 1e-3
@@ -223,8 +224,7 @@ def test_passive_mode_tracks_on_five_bar_and_rrr():
     assert np.linalg.norm(ref - log["x"], axis=1).max() < 1e-3
     err = np.linalg.norm(log["des"][:, :2] - log["x"], axis=1)
     assert err[-1] < 0.8 * err.max()
-    rrr_mod = pytest.importorskip("rehab_envs.plants.rrr")
-    rrr = rrr_mod.RRR()
+    rrr = RRR()
     x0 = np.array([0.5430, 0.3698, 0.6078])
     pts = np.array([x0, x0 + [0.05, 0.0, -0.03], x0])
     task = ViaPointTrajectory(pts, [0.0, 1.0, 2.0], "zero")

@@ -1,5 +1,7 @@
 """API guarantees of every registered environment (docs/architecture.md), parametrised over the registry."""
+import re
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -175,7 +177,8 @@ def test_rgb_array_rendering_shows_the_robot():
 def test_registered_ids_cover_the_registry():
     for k in registry.ENVS:
         assert f"rehab_envs/{k}" in gym.registry
-    assert rehab_envs.__version__
+    pyproject = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    assert rehab_envs.__version__ == re.search(r'^version = "(.+)"$', pyproject, re.M).group(1)
 
 
 def test_a_plant_with_its_own_step_must_match_the_env_step():
@@ -220,12 +223,21 @@ def test_uhp_enforces_the_contact_force_limit():
 def test_region_envs_report_zhang_metrics_with_units():
     env = gym.make("rehab_envs/FiveBarRegion-v0")
     env.reset(seed=0)
-    for _ in range(30):
+    u = env.unwrapped
+    blocks = []       # every step's log rows, to recompute the episode metrics by hand
+    term = trunc = False
+    while not (term or trunc):    # the whole episode
+        t0 = u._t
         _, _, term, trunc, info = env.step(env.action_space.sample())
-    # run the episode to its end
-    while not (term or trunc):
-        _, _, term, trunc, info = env.step(env.action_space.sample())
+        blocks.append(u.layout.split(u._log[:round((u._t - t0) / u.dt_s)].copy()))
     em = info["episode_metrics"]
-    fr = [em[f"time_frac_{r}"] for r in ("human_dominant", "robot_dominant", "safety_stop")]
-    assert sum(fr) == pytest.approx(1.0)
-    assert em["rms_region_error_m"] >= 0.0 and em["rms_velocity_error_m_per_s"] > 0.0
+    cd = np.concatenate([b["cdiag"] for b in blocks])
+    names = list(u.controller.diag_names)
+    region, e_r = cd[:, names.index("region")], cd[:, names.index("e_r")]
+    e_v = np.concatenate([np.linalg.norm(b["xdot"] - b["xdot_des"], axis=1) for b in blocks])
+    assert np.isin(region, (0, 1, 2)).all()          # the fractions partition the episode
+    for code, r in enumerate(("human_dominant", "robot_dominant", "safety_stop")):
+        assert em[f"time_frac_{r}"] == pytest.approx(np.mean(region == code))
+    assert em["rms_region_error_m"] == pytest.approx(np.sqrt(np.mean(e_r ** 2)))
+    assert em["rms_velocity_error_m_per_s"] == pytest.approx(np.sqrt(np.mean(e_v ** 2)))
+    assert em["rms_velocity_error_m_per_s"] > 0.0

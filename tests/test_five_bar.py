@@ -1,4 +1,5 @@
 """Five-bar + arm plant (peng): energy, Lagrange, skew symmetry, Jacobians, MuJoCo."""
+import mujoco
 import numpy as np
 import pytest
 
@@ -130,9 +131,6 @@ def test_bad_parameters_are_rejected_with_a_clear_message():
 
 
 # ---- MuJoCo cross-checks -----------------------------------------------------------------
-mujoco = pytest.importorskip("mujoco")
-
-
 @pytest.mark.parametrize("x", workspace_points(4))
 def test_mujoco_mass_matrix_and_bias_equal_the_branch_dynamics(x):
     """MuJoCo's open-tree M is block-diagonal with blocks D_i in (θ_i, φ_i); bias = C_i q̇_i."""

@@ -7,6 +7,7 @@ import sys
 import sysconfig
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rehab_envs.patients import make_patient
@@ -27,7 +28,9 @@ def test_user_directory_adds_populations(tmp_path, monkeypatch):
     names = set(available_populations())
     assert "weak" in names and BUILTIN <= names          # added, not replacing
     assert make_patient("weak").sample_params(__import__("numpy").random.default_rng(0)).strength == 0.2
-    assert make_patient("moderate") is not None
+    moderate = make_patient("moderate")          # still the builtin (strength U[0.3, 0.6])
+    assert moderate.name == "moderate"
+    assert 0.3 <= moderate.sample_params(np.random.default_rng(0)).strength <= 0.6
 
 
 def test_a_user_population_shadowing_a_builtin_is_an_error(tmp_path, monkeypatch):

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rehab_envs.envs.assist_env import AssistEnv
 from rehab_envs.patients import make_patient
 from rehab_envs.patients.cohorts import cohort_seeds
 
@@ -12,8 +13,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def env_cls():
-    mod = pytest.importorskip("rehab_envs.envs.assist_env")
-    return mod.AssistEnv
+    return AssistEnv
 
 
 def test_env_patient_info_is_the_sampled_patient_and_reproducible(env_cls):

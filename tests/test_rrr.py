@@ -1,4 +1,5 @@
 """RRR arm of zhang2015 §V-A: convention, energy, finite differences, skew, regressor, MuJoCo."""
+import mujoco
 import numpy as np
 import pytest
 
@@ -190,7 +191,6 @@ def test_bad_parameters(kw, match):
 
 def test_mjcf_from_params_and_mujoco_agreement():
     """Mass matrix, bias forces and the end-effector site agree with MuJoCo."""
-    mujoco = pytest.importorskip("mujoco")
     model = PLANT.mujoco_model()
     data = mujoco.MjData(model)
     assert model.nu == 3 and model.actuator_ctrlrange[0, 1] == PLANT.params.torque_limit_nm
@@ -211,7 +211,6 @@ def test_mujoco_trajectory_agreement(fh, tol):
     MuJoCo holds qfrc_applied = Jᵀ f_h of the step's start through its RK4 stages, the
     analytic deriv re-evaluates Jᵀ f_h per stage: with f_h ≠ 0 they differ at O(dt).
     """
-    mujoco = pytest.importorskip("mujoco")
     model = PLANT.mujoco_model()
     data = mujoco.MjData(model)
     s = PLANT.state_from_joints(RRR.paper_q0_rad, [0.3, -0.2, 0.4])

@@ -1,4 +1,5 @@
 """UHP plant (mancisidor2017): kinematics, energy, Jacobians, SEA loop, estimators, MuJoCo agreement."""
+import mujoco
 import numpy as np
 import pytest
 
@@ -282,9 +283,6 @@ def test_estimators_round_trip():
 
 
 # ---- MuJoCo -----------------------------------------------------------------------------
-mujoco = pytest.importorskip("mujoco")
-
-
 def _mj(pl):
     m = pl.mujoco_model()
     return m, mujoco.MjData(m)
