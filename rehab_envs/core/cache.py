@@ -109,14 +109,23 @@ def writable_root() -> Path:
 
 # ---- source stamps ------------------------------------------------------------------------
 
-def _strip_docstrings(tree: ast.AST) -> ast.AST:
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
-            body = node.body
-            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
-                    and isinstance(body[0].value.value, str):
-                node.body = body[1:]
-    return tree
+_SCOPES = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
+_BLOCKS = ("body", "orelse", "finalbody", "handlers", "cases")
+
+
+def _strip_docstrings(node: ast.AST) -> ast.AST:
+    """Remove the docstrings of a module and of every class and function in it (found
+    through statement blocks only: a definition is always a statement)."""
+    if isinstance(node, _SCOPES):
+        body = node.body
+        if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                and isinstance(body[0].value.value, str):
+            node.body = body[1:]
+    for field in _BLOCKS:
+        for child in getattr(node, field, ()):
+            if isinstance(child, ast.AST):
+                _strip_docstrings(child)
+    return node
 
 
 @functools.lru_cache(maxsize=None)
@@ -293,13 +302,20 @@ class PackageCacheLocator(_caching._CacheLocator):
             return None
         sub = Path("numba", f"{name}-{stamp}")
         self = cls(path, root / sub, stamp)
+        if self._cache_path in _ENSURED:     # checked for an earlier function of the module
+            return self
         try:
             self.ensure_cache_path()
         except OSError as e:    # never fall through to numba's in-tree, per-file stamps
             self = cls(path, _temp_root(f"cannot write {root / sub} ({e.strerror or e})") / sub,
                        stamp)
             self.ensure_cache_path()
+        _ENSURED.add(self._cache_path)
         return self
+
+
+# cache directories found writable in this process (numba checks again before each save)
+_ENSURED: set[str] = set()
 
 
 def install_locator() -> None:
