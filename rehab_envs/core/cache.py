@@ -52,7 +52,6 @@ import hashlib
 import os
 import re
 import shutil
-import sys
 import tempfile
 import warnings
 from dataclasses import dataclass
