@@ -13,7 +13,7 @@ import gymnasium as gym
 import pytest
 
 from rehab_envs import cache as cache_cli
-from rehab_envs.core import cache, kernel
+from rehab_envs.core import batch, cache, kernel
 from rehab_envs.core.cache import SourceGraph
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,7 +158,7 @@ def test_a_loop_is_named_by_the_sources_of_its_kernel_modules(tmp_path, monkeypa
 
     base = "from rehab_envs.core.linalg import mv\n\n\ndef f(x):\n    return x\n"
     n0, text = name(base)
-    assert cache.is_loop_file(Path(f"{n0}.py"))
+    assert cache.is_generated_file(Path(f"{n0}.py"))
     assert kernel.parse_loop_imports(text) == _toy_where(toy.stem)
     assert name('"""Toy kernels."""\n' + base)[0] == n0
     assert name(base.replace("return x", "return 2 * x"))[0] != n0
@@ -190,10 +190,18 @@ def test_building_a_loop_leaves_other_versions_alone(tmp_path, monkeypatch):
     modname, text = env._loop.__name__, Path(env._loop.__file__).read_text()
     other = kdir / f"{modname[:-20]}{'0' * 20}.py"       # same composition, older sources
     other.write_text(text)
-    env._make_loop()
+    loop = env._make_loop()
     assert other.exists() and (kdir / f"{modname}.py").read_text() == text
+    # the vector env's batch module next to it: claimed by the locator as well
+    monkeypatch.setattr(batch, "_BATCHES", {})
+    bname = modname.replace(cache.LOOP_PREFIX, cache.BATCH_PREFIX, 1)
+    if bname in sys.modules:
+        monkeypatch.setitem(sys.modules, bname, sys.modules[bname])
+    run_batch = batch.make_batch_runner(loop).run_batch
+    assert type(run_batch._cache._impl.locator).__name__ == "PackageCacheLocator"
+    assert Path(run_batch._cache.cache_path).parent == tmp_path / "numba"
     assert {e.paths[0].name: e.current for e in cache.scan(tmp_path) if e.kind == "loop"} == \
-        {other.name: False, f"{modname}.py": True}
+        {other.name: False, f"{modname}.py": True, f"{bname}.py": True}
 
 
 # ---- prune and info ---------------------------------------------------------------------------
@@ -213,20 +221,27 @@ def _fake_cache(root: Path) -> tuple[set[Path], set[Path]]:
     orphan_pyc = kdir / "__pycache__" / f"{kernel.LOOP_PREFIX}{'1' * 12}_{'2' * 20}.cpython-311.pyc"
     missing = kdir / f"{kernel.LOOP_PREFIX}{'3' * 12}_{'4' * 20}.py"
     missing.write_text(text.replace("from rehab_envs.core.kernel", "from no_such_module_xyz", 1))
+    batch, stale_batch = (kdir / f.name.replace(cache.LOOP_PREFIX, cache.BATCH_PREFIX)
+                          for f in (loop, stale_loop))
+    batch.write_text(f"from {loop.stem} import run\n")
+    stale_batch.write_text(f"from {stale_loop.stem} import run\n")
     linalg = cache.GRAPH.module_file("rehab_envs.core.linalg")
     cur_dirs = [ndir / f"rehab_envs.core.linalg-{cache.module_stamp(linalg)}",
-                ndir / f"{modname}-{cache.loop_stamp(loop)}"]
+                ndir / f"{modname}-{cache.loop_stamp(loop)}",
+                ndir / f"{batch.stem}-{cache.loop_stamp(batch)}"]
     stale_dirs = [ndir / f"rehab_envs.core.linalg-{'5' * 20}",       # older linalg
                   ndir / f"rehab_envs.plants.gone-{'6' * 20}",       # a removed module
                   ndir / "c4718a5f6f2657621a04",                     # the previous layout
                   ndir / f"{stale_loop.stem}-{'7' * 20}",            # of a stale loop
-                  ndir / f"{modname}-{'8' * 20}"]                    # older loop text
+                  ndir / f"{modname}-{'8' * 20}",                    # older loop text
+                  ndir / f"{stale_batch.stem}-{cache.loop_stamp(stale_batch)}"]
     for d in cur_dirs + stale_dirs:
         d.mkdir(parents=True)
         (d / "linalg.mv-0.py311.nbi").write_bytes(b"x" * 1000)
     for f in (pyc, stale_pyc, orphan_pyc):
         f.write_bytes(b"y" * 100)
-    return {loop, pyc, *cur_dirs}, {stale_loop, stale_pyc, orphan_pyc, missing, *stale_dirs}
+    return ({loop, pyc, batch, *cur_dirs},
+            {stale_loop, stale_pyc, orphan_pyc, missing, stale_batch, *stale_dirs})
 
 
 def _all(root: Path) -> set[Path]:
@@ -260,9 +275,9 @@ def test_info_reports_root_size_and_entries(tmp_path, capsys):
     cache_cli.main(["--root", str(tmp_path), "info"])
     out = capsys.readouterr().out
     assert f"cache root: {tmp_path}\n" in out
-    # loops: current + its pyc, stale + its pyc, orphan pyc, missing module
-    assert "generated loops:      4 (1 current, 3 stale)" in out
-    assert "numba cache dirs:     7 (2 current, 5 stale)" in out
+    # loops: current + its pyc, its batch; stale + its pyc, its batch; orphan pyc; missing module
+    assert "generated loops:      6 (2 current, 4 stale)" in out
+    assert "numba cache dirs:     9 (3 current, 6 stale)" in out
     total = sum(f.stat().st_size for f in _all(tmp_path))
     assert f"total:            {cache_cli._bytes(total)}\n" in out
 
