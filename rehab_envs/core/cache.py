@@ -63,8 +63,10 @@ from numba.core import caching as _caching, config as _numba_config
 PACKAGE = Path(__file__).resolve().parents[1]
 LOOP_PREFIX = "rehab_loop_"
 BATCH_PREFIX = "rehab_batch_"      # core/batch.py: N instances of one loop, named after it
+MJLOOP_PREFIX = "rehab_mjloop_"    # core/mj_loop.py: the loop with mj_step, named after it
 # rehab_loop_<12 hex: kernel names>_<20 hex: digest>.py (see kernel.loop_module)
-_GENERATED = re.compile(rf"({LOOP_PREFIX}|{BATCH_PREFIX})[0-9a-f]{{12}}_[0-9a-f]{{20}}\.py")
+_GENERATED = re.compile(rf"(({LOOP_PREFIX}|{BATCH_PREFIX})[0-9a-f]{{12}}_[0-9a-f]{{20}}"
+                        rf"|{MJLOOP_PREFIX}[0-9a-f]{{12}}_[0-9a-f]{{20}}_[0-9a-f]{{8}})\.py")
 
 
 def cache_root() -> Path:
@@ -378,12 +380,13 @@ def scan(root: Path | None = None) -> list[Entry]:
     if kernels.is_dir():
         pyc = kernels / "__pycache__"
         loops = sorted(f for f in kernels.glob(f"{LOOP_PREFIX}*.py") if is_generated_file(f))
-        batches = sorted(f for f in kernels.glob(f"{BATCH_PREFIX}*.py") if is_generated_file(f))
-        for f in loops + batches:     # a batch module is current with its loop
+        batches = sorted(f for prefix in (BATCH_PREFIX, MJLOOP_PREFIX)
+                         for f in kernels.glob(f"{prefix}*.py") if is_generated_file(f))
+        for f in loops + batches:     # a batch or MuJoCo loop module is current with its loop
             if f.name.startswith(LOOP_PREFIX):
                 reason = _loop_status(f)
             else:
-                loop = f.stem.replace(BATCH_PREFIX, LOOP_PREFIX, 1)
+                loop = LOOP_PREFIX + f.stem.split("_", 2)[2][:33]
                 reason = "" if loops_ok.get(loop, False) else "its loop module is stale or gone"
             loops_ok[f.stem] = not reason
             paths = (f, *sorted(pyc.glob(f"{f.stem}.*"))) if pyc.is_dir() else (f,)

@@ -169,6 +169,18 @@ class Plant(abc.ABC):
         """Apply the actuator commands ``u`` and the patient's force ``f_h`` for one step."""
         raise NotImplementedError(f"plant {self.name!r} has no MuJoCo backend (mujoco_apply)")
 
+    def mujoco_kernels(self) -> tuple[Callable, Callable] | None:
+        """``(mj_apply, mj_state)``: njit kernels doing what :meth:`mujoco_apply` and
+        :meth:`mujoco_state` do, for the compiled MuJoCo loop (:mod:`rehab_envs.core.mj_loop`,
+        signatures there). Default None: the env steps MuJoCo from Python with the two
+        methods (slower, same physics)."""
+        return None
+
+    def mujoco_ids(self, model) -> np.ndarray:
+        """The integer ids (sites, bodies, joint addresses) the :meth:`mujoco_kernels` read
+        from their ``mj[5]``, looked up once per model. Default: none."""
+        return np.zeros(0, dtype=np.int64)
+
     def check(self) -> None:
         """TypeError if a required attribute is missing (the env calls it once)."""
         _require(self, "plant", ("name", "dim", "n_state", "n_u", "n_sensor_noise",

@@ -49,6 +49,7 @@ import numpy as np
 from rehab_envs import registry
 from rehab_envs.core.components import Controller, Plant, Task
 from rehab_envs.core.kernel import LogLayout, make_runner
+from rehab_envs.core.mj_loop import make_mujoco_runner, mj_functions, mj_views
 from rehab_envs.metrics import EpisodeAccumulator
 from rehab_envs.patients import make_patient
 
@@ -286,6 +287,7 @@ class AssistEnv(gym.Env):
         # finite guard bounds: observations are clipped to ±OBS_LIMIT (never reached in practice)
         self.observation_space = gym.spaces.Box(-OBS_LIMIT, OBS_LIMIT, (n_obs,), dtype=np.float32)
         self._mj = None
+        self._mj_compiled = None
         self._renderer = None
         self._rmj = None
         self._path_points = None
@@ -305,6 +307,7 @@ class AssistEnv(gym.Env):
         state = self.__dict__.copy()
         state["_loop"] = None
         state["_mj"] = None
+        state["_mj_compiled"] = None
         state["_renderer"] = None
         state["_rmj"] = None
         state["_camera"] = None
@@ -525,12 +528,29 @@ class AssistEnv(gym.Env):
         if self._mj is None:
             model = self.plant.mujoco_model()
             model.opt.timestep = self.dt_s
-            self._mj = (model, mujoco.MjData(model))
+            data = mujoco.MjData(model)
+            self._mj = (model, data)
+            # the compiled MuJoCo loop (core/mj_loop.py) when the plant has its kernels
+            kernels = self.plant.mujoco_kernels()
+            self._mj_compiled = None if kernels is None else (
+                make_mujoco_runner(self._loop, *kernels), mj_functions(),
+                mj_views(model, data, self.plant.mujoco_ids(model)))
         model, data = self._mj
         mujoco.mj_resetData(model, data)
         self.plant.mujoco_reset(model, data, self._s)
 
     def _run_mujoco(self, n, noise, log):
+        model, data = self._mj
+        if self._mj_compiled is not None:
+            runner, fns, views = self._mj_compiled
+            return runner.run_mujoco(self._s, self._t, self.dt_s, n, self._assist, self._task_p,
+                                     self._plant_p, self._model_p, self._ctrl_p, self._ctrl_mem,
+                                     self._pat_p, self._pat_mem, noise, self._n_pnoise,
+                                     self._F_prev, log, fns, model._address, data._address, views)
+        return self._run_mujoco_python(n, noise, log)
+
+    def _run_mujoco_python(self, n, noise, log):
+        """The MuJoCo loop in Python, for plants without compiled MuJoCo kernels."""
         import mujoco
         model, data = self._mj
         s, F_prev = self._s, self._F_prev
@@ -714,3 +734,4 @@ class AssistEnv(gym.Env):
             self._renderer = None
         self._rmj = None
         self._mj = None
+        self._mj_compiled = None

@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Plant, PlantKernels, resolve_params
+from rehab_envs.core.mj_loop import mj_point_force, mj_site_velocity
 from rehab_envs.core.shared_kernels import ideal_measure
 
 
@@ -530,6 +531,34 @@ class FiveBar(Plant):
         f3 = np.array([f_h[0], f_h[1], 0.0])
         mujoco.mj_applyFT(model, data, f3, np.zeros(3), data.site_xpos[sid].copy(),
                           model.site_bodyid[sid], data.qfrc_applied)
+
+    def mujoco_kernels(self):
+        return mj_apply, mj_state
+
+    def mujoco_ids(self, model) -> np.ndarray:
+        sid = model.site("handle").id
+        return np.array([sid, model.site_bodyid[sid]], dtype=np.int64)
+
+
+# ---- the same two methods as kernels of the compiled MuJoCo loop (core/mj_loop.py) --------
+
+@njit(cache=True)
+def mj_apply(fns, mp, dp, mj, u, f_h, p):
+    """:meth:`FiveBar.mujoco_apply`: motor torques u, the patient's force at the handle."""
+    ctrl, qfrc, ids = mj[2], mj[3], mj[5]
+    ctrl[0] = u[0]
+    ctrl[1] = u[1]
+    qfrc[:] = 0.0
+    mj_point_force(fns, mp, dp, mj, f_h, ids[0], ids[1])
+
+
+@njit(cache=True)
+def mj_state(fns, mp, dp, mj, p):
+    """:meth:`FiveBar.mujoco_state`: the handle's position and velocity in the plane."""
+    sid = mj[5][0]
+    v = mj_site_velocity(fns, mp, dp, mj, sid)
+    xpos = mj[4]
+    return np.array([xpos[sid, 0], xpos[sid, 1], v[0], v[1]])
 
 
 def five_bar_mjcf(params: FiveBarParams, timestep_s: float = 0.001) -> str:

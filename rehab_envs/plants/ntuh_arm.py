@@ -893,6 +893,34 @@ class NTUHArm(Plant):
         data.qfrc_applied[:4] = (robot_to_human_torque(np.asarray(u, float)) + f_h - coul
                                  - limit_torque(q, qd, p))
 
+    def mujoco_kernels(self):
+        return mj_apply, mj_state
+
+
+# ---- the same two methods as kernels of the compiled MuJoCo loop (core/mj_loop.py) --------
+
+@njit(cache=True)
+def mj_apply(fns, mp, dp, mj, u, f_h, p):
+    """:meth:`NTUHArm.mujoco_apply`: robot + patient torque − Coulomb friction − ROM limits."""
+    q = mj[0][:4].copy()
+    qd = mj[1][:4].copy()
+    coul = (p[P_HC:P_HC + 4] + p[P_RC:P_RC + 4]) * np.tanh(qd / p[P_VC])
+    tau = robot_to_human_torque(u) + f_h - coul - limit_torque(q, qd, p)
+    qfrc = mj[3]
+    for i in range(4):
+        qfrc[i] = tau[i]
+
+
+@njit(cache=True)
+def mj_state(fns, mp, dp, mj, p):
+    """:meth:`NTUHArm.mujoco_state`: s = (q, q̇)."""
+    qpos, qvel = mj[0], mj[1]
+    s = np.empty(8)
+    for i in range(4):
+        s[i] = qpos[i]
+        s[4 + i] = qvel[i]
+    return s
+
 
 def ntuh_arm_mjcf(par: NTUHArmParams, timestep_s: float = 0.001) -> str:
     """MJCF of the arm: one body per DH link, hinges about the DH z axes (numbers from ``par``).

@@ -49,6 +49,7 @@ from numba import njit
 from rehab_envs.core.components import Plant, PlantKernels, resolve_params
 from rehab_envs.core.shared_kernels import cross3 as _cross, ideal_measure
 from rehab_envs.core.linalg import mm, mtm, mtv, mv
+from rehab_envs.core.mj_loop import mj_point_force
 
 
 @dataclass(frozen=True)
@@ -615,6 +616,36 @@ class RRR(Plant):
         sid = model.site("ee").id
         mujoco.mj_applyFT(model, data, np.asarray(f_h, float), np.zeros(3),
                           data.site_xpos[sid].copy(), model.site_bodyid[sid], data.qfrc_applied)
+
+    def mujoco_kernels(self):
+        return mj_apply, mj_state
+
+    def mujoco_ids(self, model) -> np.ndarray:
+        sid = model.site("ee").id
+        return np.array([sid, model.site_bodyid[sid]], dtype=np.int64)
+
+
+# ---- the same two methods as kernels of the compiled MuJoCo loop (core/mj_loop.py) --------
+
+@njit(cache=True)
+def mj_apply(fns, mp, dp, mj, u, f_h, p):
+    """:meth:`RRR.mujoco_apply`: joint torques u, the patient's force at site ``ee``."""
+    ctrl, qfrc, ids = mj[2], mj[3], mj[5]
+    for i in range(3):
+        ctrl[i] = u[i]
+    qfrc[:] = 0.0
+    mj_point_force(fns, mp, dp, mj, f_h, ids[0], ids[1])
+
+
+@njit(cache=True)
+def mj_state(fns, mp, dp, mj, p):
+    """:meth:`RRR.mujoco_state`: s = (q, q̇)."""
+    qpos, qvel = mj[0], mj[1]
+    s = np.empty(6)
+    for i in range(3):
+        s[i] = qpos[i]
+        s[3 + i] = qvel[i]
+    return s
 
 
 def rrr_mjcf(params: RRRParams, timestep_s: float = 0.001) -> str:

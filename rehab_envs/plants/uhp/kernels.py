@@ -7,6 +7,7 @@ import math
 import numpy as np
 from numba import njit
 
+from rehab_envs.core.mj_loop import mj_point_force, mj_site_velocity
 from rehab_envs.plants.uhp.params import (amplification, CONTACT_FORCE_LIMIT_N, UHPParams, _L,
                                           _P_BETA, _P_BM, _P_D1, _P_DT, _P_FC, _P_FCOMP, _P_G,
                                           _P_IM, _P_K, _P_LCM, _P_LOCKM, _P_LOCKP, _P_RP1,
@@ -309,3 +310,30 @@ def measure(s, f_h, p, noise):
         Qc = F[0] * J[0, c] + F[1] * J[1, c] + F[2] * J[2, c]
         out[c] = (Qc - Gq[c]) / k_a
     return out
+
+
+# ---- UHP.mujoco_apply / mujoco_state as kernels of the compiled MuJoCo loop (core/mj_loop.py)
+
+@njit(cache=True)
+def mj_apply(fns, mp, dp, mj, u, f_h, p):
+    """Pantograph motor torques u[:2], the SEA spring forces u[2:4] on the sliders (as joint
+    forces −u/r_p1), the patient's force at site ``cn``."""
+    ctrl, qfrc, ids = mj[2], mj[3], mj[5]
+    r1 = p[_P_RP1]
+    ctrl[0] = u[0]
+    ctrl[1] = u[1]
+    qfrc[:] = 0.0
+    qfrc[ids[5]] = -u[2] / r1
+    qfrc[ids[6]] = -u[3] / r1
+    mj_point_force(fns, mp, dp, mj, f_h, ids[0], ids[1])
+
+
+@njit(cache=True)
+def mj_state(fns, mp, dp, mj, p):
+    """s = (motor angles from the sliders, transmission point tr, their rates)."""
+    qpos, qvel, xpos, ids = mj[0], mj[1], mj[4], mj[5]
+    r1 = p[_P_RP1]
+    tr = ids[2]
+    v = mj_site_velocity(fns, mp, dp, mj, tr)
+    return np.array([qpos[ids[3]] / r1, qpos[ids[4]] / r1, xpos[tr, 0], xpos[tr, 1],
+                     qvel[ids[5]] / r1, qvel[ids[6]] / r1, v[0], v[1]])

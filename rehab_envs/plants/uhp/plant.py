@@ -9,7 +9,7 @@ from rehab_envs.plants.uhp.params import (amplification, CONTACT_FORCE_LIMIT_N,
                                           UHPParams, WORKSPACE_RADIUS_M)
 from rehab_envs.plants.uhp.sea import spring_forces, spring_kinematics, transmission_point, _jtr
 from rehab_envs.plants.uhp.pantograph import fourbar, joint_space_model, theta_of_q, _panto
-from rehab_envs.plants.uhp.kernels import (actuate, deriv, human_jacobian, measure, model,
+from rehab_envs.plants.uhp.kernels import (mj_apply, mj_state, actuate, deriv, human_jacobian, measure, model,
                                            observe, regressor, theta)
 from rehab_envs.plants.uhp.mjcf import uhp_mjcf
 
@@ -167,3 +167,14 @@ class UHP(Plant):
         f3 = np.array([f_h[0], f_h[1], 0.0])
         mujoco.mj_applyFT(model, data, f3, np.zeros(3), data.site_xpos[sid].copy(),
                           model.site_bodyid[sid], data.qfrc_applied)
+
+    def mujoco_kernels(self):
+        return mj_apply, mj_state
+
+    def mujoco_ids(self, model) -> np.ndarray:
+        """[cn site, its body, tr site, slider 1/2 qpos addresses, slider 1/2 dof addresses]."""
+        cn, tr = model.site("cn").id, model.site("tr").id
+        j1, j2 = model.joint("slider1").id, model.joint("slider2").id
+        return np.array([cn, model.site_bodyid[cn], tr, model.jnt_qposadr[j1],
+                         model.jnt_qposadr[j2], model.jnt_dofadr[j1], model.jnt_dofadr[j2]],
+                        dtype=np.int64)
