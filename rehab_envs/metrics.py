@@ -12,6 +12,8 @@ total robot work is mostly weight support and says nothing about how much the ro
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -132,7 +134,7 @@ class EpisodeAccumulator:
     def add(self, log: np.ndarray, m: int, tol: float, assist: np.ndarray,
             assist_level: float, safety_events: int) -> dict[str, float]:
         """Add one block of log rows; returns the block's own means (observation, reward)."""
-        st = block_stats(log, m, tol)
+        st = block_stats(log, m, tol).tolist()   # Python floats: cheaper arithmetic, same values
         n = int(st[_N])
         self.n += n
         self.sq_err += st[_SQE]
@@ -154,7 +156,7 @@ class EpisodeAccumulator:
             xd = log[:: self.dec, 1 + _B.xdot * m:1 + (_B.xdot + 1) * m]
             self.speed.append(np.sqrt(np.einsum("ij,ij->i", xd, xd)))
         k = max(n, 1)
-        return {"rms_error": float(np.sqrt(st[_SQE] / k)), "over_tolerance": st[_OVER] / k,
+        return {"rms_error": math.sqrt(st[_SQE] / k), "over_tolerance": st[_OVER] / k,
                 "patient_power": st[_PH] / k, "patient_pos_power": st[_PHP] / k,
                 "robot_power": st[_PR] / k, "robot_pos_power": st[_PRP] / k,
                 "robot_force": st[_SUMFR] / k, "robot_assist_pos_power": st[_PAP] / k,

@@ -129,6 +129,8 @@ DIAG_NAMES = ("region", "e_r", "dx_norm", "ddx_norm", "k_p", "w", "det_modifier"
 (safety stop), −1 no force or s_x = 0; ``safety``: 1 on the step the end effector enters
 the safety-stop region from the human- or robot-dominant region (a safety-stop event; the
 env counts diag ``safety`` as its safety events)."""
+_D_REGION, _D_ER, _D_SAFETY = (DIAG_NAMES.index(k) for k in ("region", "e_r", "safety"))
+
 
 
 def _u_star(p_over_k1: float) -> float:
@@ -466,6 +468,27 @@ PRESETS = {
 }
 
 
+@njit(cache=True)
+def _region_sums(d, xdot, xdot_des, i_reg, i_er, i_safe):
+    """One pass over a block for :meth:`RegionController.summarise_diag`: steps per region
+    (0 H-DR, 1 R-DR, 2 SSR), Σ e_r², Σ ‖ẋ − ẋ_d‖², Σ safety flag (per step, in order)."""
+    n_r = np.zeros(3)
+    se_r2 = se_v2 = n_safe = 0.0
+    for k in range(d.shape[0]):
+        r = d[k, i_reg]
+        for j in range(3):
+            if r == j:
+                n_r[j] += 1.0
+        se_r2 += d[k, i_er] * d[k, i_er]
+        ev2 = 0.0
+        for j in range(xdot.shape[1]):
+            dv = xdot[k, j] - xdot_des[k, j]
+            ev2 += dv * dv
+        se_v2 += ev2
+        n_safe += d[k, i_safe]
+    return n_r[0], n_r[1], n_r[2], se_r2, se_v2, n_safe
+
+
 class RegionController(Controller):
     """Zhang & Cheah's region controller behind the Controller API.
 
@@ -562,14 +585,10 @@ class RegionController(Controller):
     # -- episode metrics (AssistEnv hooks; docs/architecture.md) --
     def summarise_diag(self, bound, blk: dict, assist) -> dict[str, float]:
         """Additive sums over one block of log rows (``blk`` = LogLayout.split of the log)."""
-        d = blk["cdiag"]
-        reg = d[:, DIAG_NAMES.index("region")]
-        e_r = d[:, DIAG_NAMES.index("e_r")]
-        e_v = np.linalg.norm(blk["xdot"] - blk["xdot_des"], axis=1)
-        return {"n_hdr": float(np.sum(reg == 0)), "n_rdr": float(np.sum(reg == 1)),
-                "n_ssr": float(np.sum(reg == 2)), "sum_e_r2": float(np.sum(e_r ** 2)),
-                "sum_e_v2": float(np.sum(e_v ** 2)),
-                "safety_stop_events": float(np.sum(d[:, DIAG_NAMES.index("safety")]))}
+        n_hdr, n_rdr, n_ssr, se_r2, se_v2, n_safe = _region_sums(
+            blk["cdiag"], blk["xdot"], blk["xdot_des"], _D_REGION, _D_ER, _D_SAFETY)
+        return {"n_hdr": n_hdr, "n_rdr": n_rdr, "n_ssr": n_ssr, "sum_e_r2": se_r2,
+                "sum_e_v2": se_v2, "safety_stop_events": n_safe}
 
     def finalise_diag(self, bound, sums: dict, n: int, dt: float) -> dict[str, float]:
         """Episode summary: Zhang & Cheah's RMS e_r, e_v (Table I), time per region, events."""

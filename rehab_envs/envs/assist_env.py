@@ -477,6 +477,7 @@ class AssistEnv(gym.Env):
         truncated = bool(not terminated and self._t >= self.task.duration_s - 1e-9)
         self._n_steps += 1
         des = self.task.desired(self._t, self._task_p)
+        x, xd = self.plant.kernels.observe(self._s, self._plant_p)
         # plain floats and small arrays: vector envs deep-copy every info dict
         info = {"reward_terms": weighted,
                 "metrics": {"x": x, "x_des": des[:self.plant.dim].copy(),
@@ -485,7 +486,7 @@ class AssistEnv(gym.Env):
                             "t_s": self._t, "safety_events": safety,
                             "action_clipped": clipped,
                             **{k: float(v) for k, v in stats.items()}}}
-        obs = self._obs()
+        obs = self._obs(des, x, xd)
         if not np.isfinite(obs).all():
             # a non-finite state or measurement ends the episode; it is reported, not hidden
             terminated, truncated = True, False
@@ -608,10 +609,13 @@ class AssistEnv(gym.Env):
                     stats["patient_pos_power"] + stats["robot_assist_pos_power"] + POWER_FLOOR_W),
                 "safety": -float(safety > 0)}
 
-    def _obs(self) -> np.ndarray:
+    def _obs(self, des=None, x=None, xd=None) -> np.ndarray:
+        """The observation at the current state (``des``, ``x``, ``xd``: the task's and the
+        plant's values there, if the caller has them)."""
         m = self.plant.dim
-        des = self.task.desired(self._t, self._task_p)
-        x, xd = self.plant.kernels.observe(self._s, self._plant_p)
+        if des is None:
+            des = self.task.desired(self._t, self._task_p)
+            x, xd = self.plant.kernels.observe(self._s, self._plant_p)
         T = self.task.phase_period_s
         ph = 2.0 * np.pi * self._t / T
         a_norm = 2.0 * (self._assist - self._lo) / self._span - 1.0
@@ -619,8 +623,9 @@ class AssistEnv(gym.Env):
                               [np.sin(ph), np.cos(ph), self._t / self.task.duration_s,
                                self._last["rms_error"], self._last["patient_power"],
                                self._last["robot_power"]]])
-        # NaN passes the clip unchanged: step() terminates on it (never silently replaced)
-        return np.clip(obs, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+        # NaN passes the clip unchanged: step() terminates on it (never silently replaced);
+        # np.minimum/np.maximum = np.clip, without its wrapper's cost
+        return np.minimum(np.maximum(obs, -OBS_LIMIT), OBS_LIMIT).astype(np.float32)
 
     # -- rendering ------------------------------------------------------------------------
     def render(self):
