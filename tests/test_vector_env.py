@@ -15,10 +15,12 @@ from rehab_envs.config import load_config, parse_set_args, with_overrides
 from rehab_envs.envs.vector import AssistVectorEnv
 
 
-def _compare_with_singles(eid: str, n: int, steps: int, seed: int = 11, **kwargs):
+def _compare_with_singles(eid: str, n: int, steps: int, seed: int = 11, num_threads=None,
+                          **kwargs):
     """Step the vector env (next-step autoreset) and n single envs with the same actions;
     every observation, reward, flag and episode summary must be identical."""
-    venv = gym.make_vec(eid, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    venv = gym.make_vec(eid, num_envs=n, vectorization_mode="vector_entry_point",
+                        num_threads=num_threads, **kwargs)
     singles = [gym.make(eid, **kwargs) for _ in range(n)]
     obs, _ = venv.reset(seed=seed)
     ref = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
@@ -49,13 +51,14 @@ def _compare_with_singles(eid: str, n: int, steps: int, seed: int = 11, **kwargs
     return finished
 
 
-@pytest.mark.parametrize("eid", ["rehab_envs/FiveBarCT-v0", "rehab_envs/NTUHArmAAN-v0"])
-def test_vector_env_bitwise_equal_to_single_envs(eid):
+@pytest.mark.parametrize("eid,threads", [("rehab_envs/FiveBarCT-v0", 2),
+                                         ("rehab_envs/NTUHArmAAN-v0", 1)])
+def test_vector_env_bitwise_equal_to_single_envs(eid, threads):
     # 3 instances, two full episodes each and the autoresets between them; the mixed
     # population gives the instances patients with different reaction delays, so their
     # memories differ in length (the padded rows of the stacked memory)
     steps = registry.episode_steps(eid.split("/")[1]) * 2 + 3
-    assert _compare_with_singles(eid, 3, steps) == 6
+    assert _compare_with_singles(eid, 3, steps, num_threads=threads) == 6
 
 
 @pytest.mark.slow
@@ -136,6 +139,8 @@ def test_per_instance_options_and_bad_input():
         venv.step(np.zeros((3, 1), np.float32))
     with pytest.raises(ValueError, match="num_envs"):
         AssistVectorEnv(0, **_kwargs("FiveBarCT-v0"))
+    with pytest.raises(ValueError, match="num_threads"):
+        AssistVectorEnv(2, num_threads=0, **_kwargs("FiveBarCT-v0"))
     with pytest.raises(ValueError, match="autoreset_mode"):
         AssistVectorEnv(1, autoreset_mode="later", **_kwargs("FiveBarCT-v0"))
     fresh = gym.make_vec("rehab_envs/FiveBarCT-v0", num_envs=1)

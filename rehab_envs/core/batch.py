@@ -1,23 +1,30 @@
-"""The composed loop of N instances in one compiled call, in parallel over the cores.
+"""The composed loop of N instances in few compiled calls, in parallel over the cores.
 
 :func:`make_batch_runner` takes the generated loop module of one composition
 (:func:`rehab_envs.core.kernel.make_runner`) and writes a second tiny module next to it whose
-``run_batch`` calls that module's ``run`` once per instance inside a numba ``prange``. Each
-instance therefore runs *the same compiled function* with the same inputs as a single env
-(no fast-math, so the arithmetic is bit for bit the single env's); only the dispatch is
-shared. Why a generated module and not a closure: the same as for the loop itself (numba
-can disk-cache a function that calls another module's function by name, not one that
-receives it as an argument).
+``run_batch`` calls that module's ``run`` once per instance of a range. Each instance
+therefore runs *the same compiled function* with the same inputs as a single env (no
+fast-math, so the arithmetic is bit for bit the single env's); only the dispatch is shared.
+Why a generated module and not a closure: the same as for the loop itself (numba can
+disk-cache a function that calls another module's function by name, not one that receives
+it as an argument).
+
+Parallelism: ``run_batch`` releases the GIL (``nogil``), and the vector env runs one range
+of instances per thread (:class:`rehab_envs.envs.vector.AssistVectorEnv`). Not numba's
+``parallel=True``: measured on this 2-core machine, its OpenMP layer busy-waits between
+batches — PPO's torch updates ran 15x slower when other processes used the cores, and its
+``workqueue`` layer halved the speed of the Python between batches; plain threads block
+when idle.
 
 Arrays are stacked along a leading instance axis (row ``i`` is instance ``i``):
 
 ``run_batch(S, T0, dt, N_SUB, ASSIST, TASK_P, PLANT_P, MODEL_P, CTRL_P, CTRL_MEM, PAT_P,
-PAT_MEM, NOISE, n_pat_noise, F_PREV, LOG, N_DONE)``
-    ``S`` (N, n_s) plant states and ``F_PREV`` (N, m) are overwritten with each instance's
-    new state; ``CTRL_MEM``/``PAT_MEM`` are updated in place as in the single loop;
-    ``N_SUB`` (N,) int64 substeps to run (0 = skip the instance); ``N_DONE`` (N,) int64
-    receives how many ran (fewer on a non-finite state, see the loop's ``run``);
-    ``NOISE`` (N, n_sub, n_noise) and ``LOG`` (N, n_sub, width).
+PAT_MEM, NOISE, n_pat_noise, F_PREV, LOG, N_DONE, lo, hi)``
+    runs instances ``lo <= i < hi``. ``S`` (N, n_s) plant states and ``F_PREV`` (N, m) are
+    overwritten with each instance's new state; ``CTRL_MEM``/``PAT_MEM`` are updated in
+    place as in the single loop; ``N_SUB`` (N,) int64 substeps to run (0 = skip the
+    instance); ``N_DONE`` (N,) int64 receives how many ran (fewer on a non-finite state,
+    see the loop's ``run``); ``NOISE`` (N, n_sub, n_noise) and ``LOG`` (N, n_sub, width).
 """
 from __future__ import annotations
 
@@ -28,15 +35,15 @@ from rehab_envs.io import atomic_write_text
 
 _BATCH_SOURCE = """
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from {loop} import run as loop_run
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True)
 def run_batch(S, T0, dt, N_SUB, ASSIST, TASK_P, PLANT_P, MODEL_P, CTRL_P, CTRL_MEM, PAT_P,
-              PAT_MEM, NOISE, n_pat_noise, F_PREV, LOG, N_DONE):
-    for i in prange(S.shape[0]):
+              PAT_MEM, NOISE, n_pat_noise, F_PREV, LOG, N_DONE, lo, hi):
+    for i in range(lo, hi):
         if N_SUB[i] <= 0:
             N_DONE[i] = 0
             continue
@@ -51,25 +58,8 @@ def run_batch(S, T0, dt, N_SUB, ASSIST, TASK_P, PLANT_P, MODEL_P, CTRL_P, CTRL_M
 _BATCHES: dict = {}
 
 
-def _choose_threading_layer() -> None:
-    """Numba's own ``workqueue`` thread pool for the batch, unless the user chose a layer.
-
-    Measured (PPO on FiveBarCT-v0, 4 instances): with numba's OpenMP layer, which shares
-    libgomp with torch, PPO's gradient updates ran 15x slower (107 s instead of 7 s per
-    20k steps) — the two thread pools fight over the cores. Workqueue threads sleep between
-    batches. Set ``NUMBA_THREADING_LAYER`` yourself to override; this runs once, when the
-    first vector env is built (numba fixes the layer at its first parallel launch).
-    """
-    import os
-
-    import numba
-    if not os.environ.get("NUMBA_THREADING_LAYER") and numba.config.THREADING_LAYER == "default":
-        numba.config.THREADING_LAYER = "workqueue"
-
-
 def make_batch_runner(loop_module):
     """The batch module (with ``run_batch``) over a loop module from ``make_runner``."""
-    _choose_threading_layer()
     name = loop_module.__name__
     if name in _BATCHES:
         return _BATCHES[name]

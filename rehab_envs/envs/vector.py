@@ -4,7 +4,7 @@
 ``gym.make_vec(id, N)``: every registered id has this vector entry point) returns one.
 It holds N :class:`~rehab_envs.envs.assist_env.AssistEnv` objects for everything that is
 per-episode Python (patient sampling, metrics, reward, observation) and runs their 1 kHz
-loops — where the time goes — in one numba call parallel over the cores
+loops — where the time goes — in a few GIL-free compiled calls, parallel over the cores
 (:mod:`rehab_envs.core.batch`).
 
 Equal to N single envs, bit for bit: instance ``i`` *is* the env
@@ -22,18 +22,19 @@ so ``infos["episode_metrics"]`` holds the episode summary of every instance that
 (mask ``infos["_episode_metrics"]``). Extension: ``reset(options=[...])`` takes one options
 dict per instance (e.g. a ``patient_seed`` each).
 
-Threads: ``num_threads`` (default: every core numba may use, at most N) run the batch;
-``num_threads=1`` runs it on the calling thread. Numba's ``workqueue`` layer is chosen
-unless ``NUMBA_THREADING_LAYER`` says otherwise (:mod:`rehab_envs.core.batch`: its OpenMP
-layer slowed torch down 15x).
+Threads: ``num_threads`` (default: the cores this process may use, at most N) each run a
+range of instances in one GIL-free compiled call; ``num_threads=1`` runs them all on the
+calling thread (:mod:`rehab_envs.core.batch` says why threads and not numba's
+``parallel=True``).
 """
 from __future__ import annotations
 
 from copy import deepcopy
 from typing import Any
 
+import os
+
 import gymnasium as gym
-import numba
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -68,14 +69,15 @@ class AssistVectorEnv(VectorEnv):
                 or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be None or an integer >= 1, "
                              f"got {max_episode_steps!r}")
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
         if num_threads is not None and (
                 isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer))
-                or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS):
-            raise ValueError(f"num_threads must be None (all {numba.config.NUMBA_NUM_THREADS} "
-                             f"cores numba may use) or an integer in [1, "
-                             f"{numba.config.NUMBA_NUM_THREADS}], got {num_threads!r}")
+                or not 1 <= num_threads <= 256):
+            raise ValueError(f"num_threads must be None (the {cores} cores this process may "
+                             f"use) or an integer in [1, 256], got {num_threads!r}")
         self.num_envs = int(num_envs)
-        self.num_threads = min(self.num_envs, int(num_threads or numba.config.NUMBA_NUM_THREADS))
+        self.num_threads = min(self.num_envs, int(num_threads or cores))
         self.envs = [AssistEnv(**deepcopy(env_kwargs)) for _ in range(self.num_envs)]
         e0 = self.envs[0]
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
@@ -106,6 +108,9 @@ class AssistVectorEnv(VectorEnv):
             e._log = self._LOG[i]
         self._stacked: dict[str, np.ndarray] = {}   # _ctrl_mem, _pat_p, _pat_mem rows
         self._batch = make_batch_runner(e0._loop) if self.backend == "analytic" else None
+        # contiguous ranges of instances, one per thread
+        self._bounds = [round(j * N / self.num_threads) for j in range(self.num_threads + 1)]
+        self._pool = None
         self._obs = np.zeros((N,) + e0.observation_space.shape, dtype=np.float32)
         self._autoreset = np.zeros(N, dtype=bool)
         self._ever_reset = np.zeros(N, dtype=bool)
@@ -183,12 +188,7 @@ class AssistVectorEnv(VectorEnv):
                 self._NSUB[i] = n
                 self._NOISE[i, :n] = noise
             if pending:
-                numba.set_num_threads(self.num_threads)
-                self._batch.run_batch(self._S, self._T0, self.envs[0].dt_s, self._NSUB, self._A,
-                                      self._TASK_P, self._PLANT_P, self._MODEL_P, self._CTRL_P,
-                                      self._stacked["_ctrl_mem"], self._stacked["_pat_p"],
-                                      self._stacked["_pat_mem"], self._NOISE,
-                                      self.envs[0]._n_pnoise, self._F, self._LOG, self._NDONE)
+                self._run_batch()
             for i, n, _, clipped in pending:
                 out[i] = self.envs[i]._end_step(self._S[i].copy(), self._F[i].copy(),
                                                 int(self._NDONE[i]), n, clipped)
@@ -207,6 +207,31 @@ class AssistVectorEnv(VectorEnv):
                     info = {**info, "episode_metrics": e.episode_metrics(completed=False)}
                     out[i] = (obs, r, term, True, info)
         return out
+
+    def _run_batch(self) -> None:
+        """The loops of every instance with N_SUB > 0: ranges of instances on
+        ``num_threads`` threads (the calling one included), each one compiled call that
+        releases the GIL."""
+        e0 = self.envs[0]
+        args = (self._S, self._T0, e0.dt_s, self._NSUB, self._A, self._TASK_P, self._PLANT_P,
+                self._MODEL_P, self._CTRL_P, self._stacked["_ctrl_mem"],
+                self._stacked["_pat_p"], self._stacked["_pat_mem"], self._NOISE, e0._n_pnoise,
+                self._F, self._LOG, self._NDONE)
+        run = self._batch.run_batch
+        bounds = self._bounds
+        if len(bounds) == 2:
+            run(*args, bounds[0], bounds[1])
+            return
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+            self._pool = ThreadPoolExecutor(max_workers=len(bounds) - 1,
+                                            thread_name_prefix="rehab-vector")
+        # every range on a worker, the calling thread waits: measured, running one range on
+        # the calling thread made the woken worker queue behind it on the same core
+        futures = [self._pool.submit(run, *args, bounds[j], bounds[j + 1])
+                   for j in range(len(bounds) - 1)]
+        for f in futures:
+            f.result()
 
     # -- Gymnasium VectorEnv API ----------------------------------------------------------------
     def reset(self, *, seed: int | list | None = None, options: dict | list | None = None):
@@ -285,5 +310,8 @@ class AssistVectorEnv(VectorEnv):
         return self.envs[i].episode_metrics(completed)
 
     def close_extras(self, **kwargs):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
         for e in self.envs:
             e.close()
