@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Plant, PlantKernels, resolve_params
+from rehab_envs.core.layout import Entry, Layout
 from rehab_envs.core.mj_loop import mj_point_force, mj_site_velocity
 from rehab_envs.core.shared_kernels import ideal_measure
 
@@ -108,26 +109,31 @@ class FiveBarParams:
         return np.array([[a1, 0.0], [a1 + self.base_distance_m, 0.0], list(self.shoulder_xy_m)])
 
 
-# ---- parameter array layout (one place) -------------------------------------------------
-# [0:6]  bases (x, y) of branches 1..3     [6:9] elbow signs
-# [9:33] links 1..6 × (length, com, mass, inertia)
-# [33]   motor torque limit
-_P_BASE, _P_SIGN, _P_LINK, _P_TLIM, _P_LEN = 0, 6, 9, 33, 34
+# ---- parameter array layout (declared once, core/layout.py) -----------------------------
+FIVE_BAR_PARAMS = Layout((
+    Entry("bases", 6, "m", "(x, y) of the bases of branches 1..3 (A1, A2, shoulder)"),
+    Entry("elbow_signs", 3, "±1", "assembly mode of each branch"),
+    Entry("links", 24, "SI", "links 1..6 × (length m, com m, mass kg, inertia kg·m²)"),
+    Entry("motor_torque_limit", 1, "N·m"),
+))
+_o = FIVE_BAR_PARAMS.offset
+# module-level ints: numba freezes them as constants in the kernels
+_P_BASE, _P_SIGN, _P_LINK, _P_TLIM = (_o("bases"), _o("elbow_signs"), _o("links"),
+                                      _o("motor_torque_limit"))
+_P_LEN = FIVE_BAR_PARAMS.size
 # links of each branch (proximal, distal), 0-based into Table I
 _BRANCH_LINKS = ((0, 2), (1, 3), (4, 5))
 
 
 def param_array(p: FiveBarParams, exclude_human: bool = False) -> np.ndarray:
-    out = np.zeros(_P_LEN)
-    out[_P_BASE:_P_BASE + 6] = p.bases().ravel()
-    out[_P_SIGN:_P_SIGN + 3] = p.elbow_signs
+    links = []
     for i, ln in enumerate(p.links):
         human = i >= 4
         mass = 0.0 if (exclude_human and human) else ln.mass_kg
         inertia = 0.0 if (exclude_human and human) else ln.inertia_kgm2
-        out[_P_LINK + 4 * i:_P_LINK + 4 * i + 4] = (ln.length_m, ln.com_m, mass, inertia)
-    out[_P_TLIM] = p.motor_torque_limit_nm
-    return out
+        links += [ln.length_m, ln.com_m, mass, inertia]
+    return FIVE_BAR_PARAMS.pack(dict(bases=p.bases().ravel(), elbow_signs=p.elbow_signs,
+                                     links=links, motor_torque_limit=p.motor_torque_limit_nm))
 
 
 # ---- pure kinematics / dynamics kernels ---------------------------------------------------

@@ -85,6 +85,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Plant, PlantKernels, resolve_params
+from rehab_envs.core.layout import Entry, Layout
 from rehab_envs.core.shared_kernels import cross3 as _cross
 from rehab_envs.core.linalg import solve
 
@@ -211,49 +212,71 @@ class NTUHArmParams:
         return out
 
 
-# ---- parameter array layout -----------------------------------------------------------
-P_LU, P_LF = 0, 1
-P_UA = 2          # upper arm: mass, com, I_transverse, I_axial
-P_FA = 6          # forearm+hand: mass, com, I_transverse, I_axial
-P_G = 10
-P_HV, P_HC, P_VC = 11, 15, 19
-P_RJ, P_RV, P_RC = 20, 24, 28
-P_LO, P_HI, P_KL, P_BL = 32, 36, 40, 41
-P_TL = 42
-P_CUFF, P_SHARE, P_NF, P_NT, P_BIAS = 46, 47, 48, 49, 50
-P_FRIC_IN_G = 62
-P_LEN = 63
+# ---- parameter array layout (declared once, core/layout.py) -----------------------------
+NTUH_PARAMS = Layout((
+    Entry("upper_arm_length", 1, "m"),
+    Entry("forearm_length", 1, "m", "elbow to hand"),
+    Entry("upper_arm", 4, "SI", "mass kg, com m, I_transverse, I_axial kg·m²"),
+    Entry("forearm_hand", 4, "SI", "mass kg, com m, I_transverse, I_axial kg·m²"),
+    Entry("gravity", 1, "m/s²"),
+    Entry("human_viscous", 4, "N·m·s/rad"),
+    Entry("human_coulomb", 4, "N·m"),
+    Entry("coulomb_velocity", 1, "rad/s", "tanh smoothing velocity of Coulomb friction"),
+    Entry("robot_inertia", 4, "kg·m²", "reflected to the joints (0: not reflected)"),
+    Entry("robot_viscous", 4, "N·m·s/rad"),
+    Entry("robot_coulomb", 4, "N·m"),
+    Entry("rom_low", 4, "rad", "range of motion"),
+    Entry("rom_high", 4, "rad"),
+    Entry("limit_stiffness", 1, "N·m/rad", "joint-limit spring"),
+    Entry("limit_damping", 1, "N·m·s/rad"),
+    Entry("torque_limit", 4, "N·m"),
+    Entry("cuff_position", 1, "m", "along the upper arm"),
+    Entry("gripper_shoulder_share", 1, "1"),
+    Entry("sensor_force_noise", 1, "N"),
+    Entry("sensor_torque_noise", 1, "N·m"),
+    Entry("sensor_bias", 12, "N, N·m", "the two F/T sensors"),
+    Entry("friction_in_model", 1, "0/1", "the controller model includes friction"),
+))
+_o = NTUH_PARAMS.offset
+# module-level ints: numba freezes them as constants in the kernels
+P_LU, P_LF, P_UA, P_FA, P_G = (_o("upper_arm_length"), _o("forearm_length"), _o("upper_arm"),
+                               _o("forearm_hand"), _o("gravity"))
+P_HV, P_HC, P_VC = _o("human_viscous"), _o("human_coulomb"), _o("coulomb_velocity")
+P_RJ, P_RV, P_RC = _o("robot_inertia"), _o("robot_viscous"), _o("robot_coulomb")
+P_LO, P_HI, P_KL, P_BL = (_o("rom_low"), _o("rom_high"), _o("limit_stiffness"),
+                          _o("limit_damping"))
+P_TL = _o("torque_limit")
+P_CUFF, P_SHARE, P_NF, P_NT, P_BIAS = (_o("cuff_position"), _o("gripper_shoulder_share"),
+                                       _o("sensor_force_noise"), _o("sensor_torque_noise"),
+                                       _o("sensor_bias"))
+P_FRIC_IN_G = _o("friction_in_model")
+P_LEN = NTUH_PARAMS.size
 
 
 def param_array(par: NTUHArmParams, robot_reflected: bool = True, friction: bool = False,
                 mass_scale: float = 1.0, exclude_human: bool = False) -> np.ndarray:
-    p = np.zeros(P_LEN)
     lu, lf = par.lengths()
     seg = par.segments()
-    p[P_LU], p[P_LF] = lu, lf
     ms = 0.0 if exclude_human else mass_scale
-    for o, k in ((P_UA, "upper_arm"), (P_FA, "forearm_hand")):
-        s = seg[k]
-        p[o:o + 4] = (ms * s["mass_kg"], s["com_m"], ms * s["inertia_transverse_kgm2"],
-                      ms * s["inertia_axial_kgm2"])
-    p[P_G] = par.gravity_m_s2
-    p[P_HV:P_HV + 4] = 0.0 if exclude_human else np.asarray(par.human_viscous_nms_per_rad)
-    p[P_HC:P_HC + 4] = 0.0 if exclude_human else np.asarray(par.human_coulomb_nm)
-    p[P_VC] = par.coulomb_velocity_rad_s
-    if robot_reflected:
-        p[P_RJ:P_RJ + 4] = par.robot_inertia_kgm2
-        p[P_RV:P_RV + 4] = par.robot_viscous_nms_per_rad
-        p[P_RC:P_RC + 4] = par.robot_coulomb_nm
-    p[P_LO:P_LO + 4] = par.rom_low_rad
-    p[P_HI:P_HI + 4] = par.rom_high_rad
-    p[P_KL], p[P_BL] = par.limit_stiffness_nm_per_rad, par.limit_damping_nms_per_rad
-    p[P_TL:P_TL + 4] = par.torque_limit_nm
-    p[P_CUFF] = par.cuff_position_fraction * lu
-    p[P_SHARE] = par.gripper_shoulder_share
-    p[P_NF], p[P_NT] = par.sensor_force_noise_n, par.sensor_torque_noise_nm
-    p[P_BIAS:P_BIAS + 12] = par.sensor_bias
-    p[P_FRIC_IN_G] = 1.0 if friction else 0.0
-    return p
+    body = {k: (ms * seg[k]["mass_kg"], seg[k]["com_m"], ms * seg[k]["inertia_transverse_kgm2"],
+                ms * seg[k]["inertia_axial_kgm2"]) for k in ("upper_arm", "forearm_hand")}
+    zero4 = np.zeros(4)
+    return NTUH_PARAMS.pack(dict(
+        upper_arm_length=lu, forearm_length=lf, **body, gravity=par.gravity_m_s2,
+        human_viscous=zero4 if exclude_human else par.human_viscous_nms_per_rad,
+        human_coulomb=zero4 if exclude_human else par.human_coulomb_nm,
+        coulomb_velocity=par.coulomb_velocity_rad_s,
+        robot_inertia=par.robot_inertia_kgm2 if robot_reflected else zero4,
+        robot_viscous=par.robot_viscous_nms_per_rad if robot_reflected else zero4,
+        robot_coulomb=par.robot_coulomb_nm if robot_reflected else zero4,
+        rom_low=par.rom_low_rad, rom_high=par.rom_high_rad,
+        limit_stiffness=par.limit_stiffness_nm_per_rad,
+        limit_damping=par.limit_damping_nms_per_rad, torque_limit=par.torque_limit_nm,
+        cuff_position=par.cuff_position_fraction * lu,
+        gripper_shoulder_share=par.gripper_shoulder_share,
+        sensor_force_noise=par.sensor_force_noise_n,
+        sensor_torque_noise=par.sensor_torque_noise_nm, sensor_bias=par.sensor_bias,
+        friction_in_model=1.0 if friction else 0.0))
 
 
 # ---- kinematics ------------------------------------------------------------------------

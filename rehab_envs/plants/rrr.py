@@ -47,6 +47,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Plant, PlantKernels, resolve_params
+from rehab_envs.core.layout import Entry, Layout
 from rehab_envs.core.shared_kernels import cross3 as _cross, ideal_measure
 from rehab_envs.core.linalg import mm, mtm, mtv, mv
 from rehab_envs.core.mj_loop import mj_point_force
@@ -89,11 +90,20 @@ class RRRParams:
                              f"{self.workspace_margin_m}")
 
 
-# ---- parameter array layout (one place) -------------------------------------------------
-# [0:3] link lengths   [3:6] COM distances   [6] gravity (along −y)   [7] torque limit
-# [8:20] θ: per link (m, m·l_c, m·l_c², I)
-_P_LEN_, _P_COM, _P_G, _P_TLIM, _P_TH, _P_N = 0, 3, 6, 7, 8, 20
+# ---- parameter array layout (declared once, core/layout.py) -----------------------------
 N_THETA = 12
+RRR_PARAMS = Layout((
+    Entry("lengths", 3, "m", "l_1, l_2, l_3"),
+    Entry("com", 3, "m", "COM distance of each link from its joint"),
+    Entry("gravity", 1, "m/s²", "along −y"),
+    Entry("torque_limit", 1, "N·m", "per joint"),
+    Entry("theta", N_THETA, "SI", "θ: per link (m, m·l_c, m·l_c², I)"),
+))
+_o = RRR_PARAMS.offset
+# module-level ints: numba freezes them as constants in the kernels
+_P_LEN_, _P_COM, _P_G, _P_TLIM, _P_TH = (_o("lengths"), _o("com"), _o("gravity"),
+                                         _o("torque_limit"), _o("theta"))
+_P_N = RRR_PARAMS.size
 
 
 def theta(params: RRRParams) -> np.ndarray:
@@ -105,16 +115,12 @@ def theta(params: RRRParams) -> np.ndarray:
 
 
 def param_array(params: RRRParams, theta_override: np.ndarray | None = None) -> np.ndarray:
-    out = np.zeros(_P_N)
-    out[_P_LEN_:_P_LEN_ + 3] = params.lengths_m
-    out[_P_COM:_P_COM + 3] = params.com_m
-    out[_P_G] = params.gravity_m_s2
-    out[_P_TLIM] = params.torque_limit_nm
     th = theta(params) if theta_override is None else np.asarray(theta_override, float)
     if th.shape != (N_THETA,) or not np.all(np.isfinite(th)):
         raise ValueError(f"RRR: theta must be {N_THETA} finite values, got shape {th.shape}")
-    out[_P_TH:_P_TH + N_THETA] = th
-    return out
+    return RRR_PARAMS.pack(dict(lengths=params.lengths_m, com=params.com_m,
+                                gravity=params.gravity_m_s2,
+                                torque_limit=params.torque_limit_nm, theta=th))
 
 
 # ---- kinematics -----------------------------------------------------------------------
