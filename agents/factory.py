@@ -172,7 +172,7 @@ def make_vec_env(cfg: Config, split: str, n_envs: int, seed: int, n_patients: in
         from agents.native_vec import NativeVecEnv
 
         vec = gym.make_vec(gym_id(cfg), num_envs=n_envs, vectorization_mode="vector_entry_point",
-                           **_env_kwargs(cfg))
+                           num_threads=cfg.train.vec_threads, **_env_kwargs(cfg))
         delta = None
         if cfg.train.action_mode == "delta":
             delta = (assist_slice(vec.envs[0]), delta_step(cfg))

@@ -37,6 +37,7 @@ train:
   seed: 0
   n_envs: 4
   vec_env: native          # one vector env, every instance's loop in one compiled call (dummy: DummyVecEnv)
+  vec_threads: 1           # threads of the native vector env (2 did not speed up PPO with 4 envs)
   torch_threads: 1
   normalize_obs: true
   normalize_reward: true

@@ -75,6 +75,11 @@ class TrainConfig:
     instance's loop in one compiled call, parallel over the cores) or ``dummy`` (SB3's
     ``DummyVecEnv`` of single envs, one after the other). Same transitions, bit for bit;
     ``native`` is faster. The MuJoCo backend steps instances one by one either way."""
+    vec_threads: int = _f(1, ge=1, le=64)
+    """``vec_env: native``: threads that run the instances' loops (``AssistVectorEnv``'s
+    ``num_threads``). 1 by default: measured on a 2-core machine, PPO with 4 envs was not
+    faster with 2 (about 780 vs 860 env steps/s, within noise), though the env alone is
+    faster with 2 at 16 or more instances."""
     torch_threads: int = _f(1, ge=1, le=64)
     """``torch.set_num_threads``: the nets are tiny, more threads only add overhead."""
     normalize_obs: bool = True
