@@ -25,6 +25,7 @@ from typing import Any, Sequence
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from agents.factory import delta_to_absolute
 from rehab_envs.envs.vector import AssistVectorEnv
 
 
@@ -68,7 +69,6 @@ class NativeVecEnv(VecEnv):
     def _env_actions(self, actions: np.ndarray) -> np.ndarray:
         if self._delta is None:
             return actions
-        from agents.factory import delta_to_absolute
         sl, step = self._delta
         return np.stack([delta_to_absolute(self._raw[i], actions[i], sl, step)
                          for i in range(self.num_envs)])

@@ -66,7 +66,6 @@ def bench_single(env_id, backend, seconds):
     env = gym.make(env_id, backend=backend)
     env.reset(seed=0)
     a = env.action_space.sample()
-    state = {"n": 0}
 
     def step():
         _, _, term, trunc, _ = env.step(a)

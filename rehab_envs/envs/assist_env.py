@@ -139,20 +139,6 @@ def _mean(v: np.ndarray) -> float:
     return float(np.mean(v))
 
 
-def _compiled_entry(dispatcher, args):
-    """The machine-code entry of ``dispatcher`` for exactly these argument types, or the
-    dispatcher itself if that signature is not compiled yet.
-
-    Calling a numba dispatcher costs a type lookup of every argument (a few µs for the
-    loop's 15), which the MuJoCo backend paid at every 1 ms step; the entry point of an
-    already-compiled signature skips it. Only valid while the argument types stay the same,
-    which the per-substep loop guarantees (the same arrays, rows of the same arrays).
-    """
-    from numba import typeof
-    cres = dispatcher.overloads.get(tuple(typeof(a) for a in args))
-    return dispatcher if cres is None else cres.entry_point
-
-
 class AssistEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
     _view_angles = (-150.0, -15.0)   # azimuth, elevation (deg) of the free camera, 3-D plants
@@ -457,7 +443,7 @@ class AssistEnv(gym.Env):
         self._t += done * self.dt_s
         if done:
             self._f_meas = blk["f_meas"][-1].copy()
-        x, _ = self.plant.kernels.observe(self._s, self._plant_p)
+        x, xd = self.plant.kernels.observe(self._s, self._plant_p)
         outside = not self.plant.contains(x)
         safety = self._safety_events(blk) + int(blown) + int(outside)
         level = _mean((self._assist - self._lo) / self._span)
@@ -477,7 +463,6 @@ class AssistEnv(gym.Env):
         truncated = bool(not terminated and self._t >= self.task.duration_s - 1e-9)
         self._n_steps += 1
         des = self.task.desired(self._t, self._task_p)
-        x, xd = self.plant.kernels.observe(self._s, self._plant_p)
         # plain floats and small arrays: vector envs deep-copy every info dict
         info = {"reward_terms": weighted,
                 "metrics": {"x": x, "x_des": des[:self.plant.dim].copy(),
@@ -560,9 +545,7 @@ class AssistEnv(gym.Env):
         ctrl_p, ctrl_mem, pat_p, pat_mem = self._ctrl_p, self._ctrl_mem, self._pat_p, self._pat_mem
         n_pn = self._n_pnoise
         apply, state, mj_step = self.plant.mujoco_apply, self.plant.mujoco_state, mujoco.mj_step
-        step = _compiled_entry(self._loop.control_step,
-                               (t0, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
-                                pat_mem, noise[0], n_pn, F_prev, dt, log[0]))
+        step = self._loop.control_step
         for i in range(n):
             u, f_h, F_eff = step(t0 + i * dt, s, assist, task_p, plant_p, model_p, ctrl_p,
                                  ctrl_mem, pat_p, pat_mem, noise[i], n_pn, F_prev, dt, log[i])

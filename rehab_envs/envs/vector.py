@@ -34,7 +34,6 @@ from typing import Any
 
 import os
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
