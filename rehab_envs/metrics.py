@@ -115,6 +115,223 @@ def block_stats(log, m, tol):
 SPEED_DECIMATION = 10
 
 
+# ---- the block summary in compiled code (what the env computes every step) ----------------
+# :func:`block_summary` writes into ``out`` the block_stats slots and, after them:
+(_NSAFE, _VOLPOS, _LEVEL, _NSPEED) = range(_NSTAT, _NSTAT + 4)
+#: then the per-step means of ``BlockSummary.stats``, in this order
+STAT_NAMES = ("rms_error", "over_tolerance", "patient_power", "patient_pos_power",
+              "robot_power", "robot_pos_power", "robot_force", "robot_assist_pos_power",
+              "robot_assist_force")
+_MEANS = _NSPEED + 1
+N_SUMMARY = _MEANS + len(STAT_NAMES)
+# slots of its ``roles`` argument (SummaryRoles.array): the columns and limits a summary reads
+(_R_M, _R_TOL, _R_SAFETY_COL, _R_STIFF_COL, _R_FORCE_LIMIT, _R_K_LIMIT, _R_VOL_COL,
+ _R_K) = range(8)
+N_ROLES = 8
+
+
+@njit(cache=True, nogil=True)
+def _pairwise_block(a, lo, n):
+    # numpy's pairwise_sum for n <= 128: sequential below 8, else 8 accumulators
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True, nogil=True)
+def pairwise_sum(a, lo, n):
+    """``a[lo:lo+n].sum()`` with numpy's pairwise summation (8 accumulators per block of
+    ≤ 128, halves above, the left half a multiple of 8), so a mean computed here has numpy's
+    bits. Above 128 the halving tree is walked with an explicit stack (a recursive function
+    crashed when numba loaded it from its cache)."""
+    if n <= 128:
+        return _pairwise_block(a, lo, n)
+    s_lo = np.empty(64, np.int64)
+    s_n = np.empty(64, np.int64)
+    s_stage = np.empty(64, np.int64)
+    res = np.empty(64)
+    top, rtop = 0, 0
+    s_lo[0], s_n[0], s_stage[0] = lo, n, 0
+    while top >= 0:
+        first, k, stage = s_lo[top], s_n[top], s_stage[top]
+        if k <= 128:
+            res[rtop] = _pairwise_block(a, first, k)
+            rtop += 1
+            top -= 1
+            continue
+        n2 = k // 2
+        n2 -= n2 % 8
+        if stage == 0:             # the left half next
+            s_stage[top] = 1
+            top += 1
+            s_lo[top], s_n[top], s_stage[top] = first, n2, 0
+        elif stage == 1:           # then the right half
+            s_stage[top] = 2
+            top += 1
+            s_lo[top], s_n[top], s_stage[top] = first + n2, k - n2, 0
+        else:                      # both done: left + right
+            res[rtop - 2] = res[rtop - 2] + res[rtop - 1]
+            rtop -= 1
+            top -= 1
+    return res[0]
+
+
+@njit(cache=True, nogil=True)
+def block_summary(log, roles, cdiag0, pdiag0, assist, lo, span, out, speed, work):
+    """:func:`summarise_block` of the rows ``log`` in compiled code (its reference is that
+    Python function: a property test holds them equal, bit for bit).
+
+    ``roles``: :class:`SummaryRoles` as an array (dimension, tolerance, the diag columns and
+    limits of the safety events, −1 / inf where a plant or controller declares none);
+    ``cdiag0``/``pdiag0``: the first column of the controller's / patient's diags; ``assist``
+    the assistance held, ``lo``/``span`` its range. Writes ``out`` (N_SUMMARY slots:
+    block_stats', the safety steps, the voluntary positive power's mean, the assistance
+    level, the speed rows, then the means of STAT_NAMES), ``speed[:out[_NSPEED]]`` (‖ẋ‖ every
+    SPEED_DECIMATION-th row) and uses ``work`` (≥ rows) as scratch. Allocates nothing.
+    """
+    m = int(roles[_R_M])
+    tol = roles[_R_TOL]
+    for j in range(out.shape[0]):
+        out[j] = 0.0
+    ox, oxd, odes = 1 + _B.x * m, 1 + _B.xdot * m, 1 + _B.x_des * m
+    ofh = 1 + _B.f_h * m
+    ofc, ofe, og = 1 + _B.F_cmd * m, 1 + _B.F_eff * m, 1 + _B.G_model * m
+    c_safe = int(roles[_R_SAFETY_COL])
+    c_stiff = int(roles[_R_STIFF_COL])
+    f_lim = roles[_R_FORCE_LIMIT]
+    k_lim = roles[_R_K_LIMIT]
+    c_vol = int(roles[_R_VOL_COL])
+    n = log.shape[0]
+    n_safe = 0
+    for k in range(n):
+        e2 = 0.0
+        ph = 0.0
+        pr = 0.0
+        fh2 = 0.0
+        fr2 = 0.0
+        dc2 = 0.0
+        fc2 = 0.0
+        pa = 0.0
+        fa2 = 0.0
+        for i in range(m):
+            d = log[k, odes + i] - log[k, ox + i]
+            e2 += d * d
+            v = log[k, oxd + i]
+            ph += log[k, ofh + i] * v
+            pr += log[k, ofe + i] * v
+            fh2 += log[k, ofh + i] ** 2
+            fr2 += log[k, ofe + i] ** 2
+            dc2 += (log[k, ofc + i] - log[k, ofe + i]) ** 2
+            fc2 += log[k, ofc + i] ** 2
+            fa = log[k, ofe + i] - log[k, og + i]
+            pa += fa * v
+            fa2 += fa * fa
+        e = np.sqrt(e2)
+        out[_N] += 1.0
+        out[_SQE] += e2
+        out[_MAXE] = max(out[_MAXE], e)
+        out[_PH] += ph
+        out[_PHP] += max(ph, 0.0)
+        out[_PR] += pr
+        out[_PRP] += max(pr, 0.0)
+        if np.sqrt(dc2) > 1e-6 * (1.0 + np.sqrt(fc2)):
+            out[_NSAT] += 1.0
+        out[_MAXFH] = max(out[_MAXFH], np.sqrt(fh2))
+        out[_MAXFR] = max(out[_MAXFR], np.sqrt(fr2))
+        out[_SUMFR] += np.sqrt(fr2)
+        out[_OVER] += max(e - tol, 0.0)
+        out[_PA] += pa
+        out[_PAP] += max(pa, 0.0)
+        out[_SUMFA] += np.sqrt(fa2)
+        # the safety events of safety_event_steps (its norms: the sums of squares in order)
+        flag = c_safe >= 0 and log[k, cdiag0 + c_safe] > 0.5
+        if f_lim < np.inf:
+            fc = 0.0
+            for i in range(m):
+                fc += log[k, ofc + i] * log[k, ofc + i]
+            flag = flag or np.sqrt(fh2) > f_lim or np.sqrt(fc) > f_lim
+        if c_stiff >= 0 and log[k, cdiag0 + c_stiff] > k_lim:
+            flag = True
+        if flag:
+            n_safe += 1
+        if c_vol >= 0:
+            work[k] = max(log[k, pdiag0 + c_vol], 0.0)
+    out[_NSAFE] = n_safe
+    kk = max(n, 1)
+    out[_VOLPOS] = pairwise_sum(work, 0, n) / n if (c_vol >= 0 and n > 0) else (
+        0.0 if c_vol >= 0 else out[_PHP] / kk)
+    # the assistance level: numpy's mean of (assist − lo)/span (sequential below 8 values)
+    na = assist.shape[0]
+    lev = 0.0
+    for j in range(na):
+        lev += (assist[j] - lo[j]) / span[j]
+    out[_LEVEL] = (assist[0] - lo[0]) / span[0] if na == 1 else lev / na
+    ns = 0
+    for k in range(0, n, SPEED_DECIMATION):
+        v2 = 0.0
+        for i in range(m):
+            v2 += log[k, oxd + i] * log[k, oxd + i]
+        speed[ns] = np.sqrt(v2)
+        ns += 1
+    out[_NSPEED] = ns
+    out[_MEANS + 0] = np.sqrt(out[_SQE] / kk)
+    out[_MEANS + 1] = out[_OVER] / kk
+    out[_MEANS + 2] = out[_PH] / kk
+    out[_MEANS + 3] = out[_VOLPOS]
+    out[_MEANS + 4] = out[_PR] / kk
+    out[_MEANS + 5] = out[_PRP] / kk
+    out[_MEANS + 6] = out[_SUMFR] / kk
+    out[_MEANS + 7] = out[_PAP] / kk
+    out[_MEANS + 8] = out[_SUMFA] / kk
+
+
+class SummaryRoles:
+    """What a block summary needs of the fixed components, as the ``roles`` array of
+    :func:`block_summary` (and the diag offsets and assistance range beside it)."""
+
+    def __init__(self, plant, controller, patient, tolerance: float, layout):
+        sl = layout.slices()
+        lim = plant.safety_force_limit
+        k_lim = plant.impedance_limit_n_per_m
+        stiff = controller.stiffness_index if k_lim is not None else None
+        vol = patient.voluntary_power_index()
+        r = np.zeros(N_ROLES)
+        r[_R_M] = plant.dim
+        r[_R_TOL] = tolerance
+        r[_R_SAFETY_COL] = -1 if controller.safety_index is None else controller.safety_index
+        r[_R_STIFF_COL] = -1 if stiff is None else stiff
+        r[_R_FORCE_LIMIT] = np.inf if lim is None else float(lim)
+        r[_R_K_LIMIT] = np.inf if k_lim is None else float(k_lim)
+        r[_R_VOL_COL] = -1 if vol is None else vol
+        r[_R_K] = controller.assistance.low.shape[0]
+        self.array = r
+        self.cdiag0 = sl["cdiag"].start
+        self.pdiag0 = sl["pdiag"].start
+        self.lo = np.array(controller.assistance.low, dtype=float)
+        self.span = np.array(controller.assistance.span, dtype=float)
+
+
 class BlockSummary(NamedTuple):
     """What one :class:`~rehab_envs.core.simulation.Block` amounts to (:func:`summarise_block`)."""
 
@@ -194,7 +411,9 @@ def summarise_block(block, plant, controller, patient, tolerance: float) -> Bloc
     if n:
         diag = controller.summarise_diag(block, block.assist)
         xd = log[::SPEED_DECIMATION, 1 + _B.xdot * m:1 + (_B.xdot + 1) * m]
-        speed = np.sqrt(np.einsum("ij,ij->i", xd, xd))
+        # a row's squares summed in order (as block_summary does; einsum pairs them
+        # differently for m = 4)
+        speed = np.sqrt((xd * xd).sum(axis=1))
     else:
         diag, speed = {}, None
     return BlockSummary(n, st, stats, safety, bool(block.blown), outside, block.assist, level,

@@ -461,6 +461,17 @@ class BatchSimulation:
         self._bounds = [round(j * N / self.num_threads) for j in range(self.num_threads + 1)]
         self._pool = None
 
+    @property
+    def logs(self) -> np.ndarray | None:
+        """The stacked logs ``(N, n_sub, width)`` every instance's block views (analytic
+        backend; None on MuJoCo's): row ``i``'s first ``n_done[i]`` rows are its last block."""
+        return None if self._batch is None else self._LOG
+
+    @property
+    def n_done(self) -> np.ndarray:
+        """Steps each instance's last :meth:`run` ran (int64, ``(N,)``)."""
+        return self._NDONE
+
     def run(self, requests) -> list[Block]:
         """Run ``(i, n_steps, assist, noise)`` for each request (at most one per instance;
         as :meth:`Simulation.run`, ``n_steps`` at most the action period); the blocks in

@@ -49,9 +49,11 @@ from rehab_envs import registry
 from rehab_envs.core.simulation import Block, Simulation
 from rehab_envs.envs.observation import OBS_LIMIT, Observation
 from rehab_envs.envs.render import SceneRenderer
-from rehab_envs.envs.reward import reward_terms, weighted_reward
 from rehab_envs.envs.spec import RENDER_MODES, EnvSpec, RewardWeights  # noqa: F401
-from rehab_envs.metrics import EpisodeAccumulator, short_mean, summarise_block
+from rehab_envs.envs.step_kernel import (N_OUT, O_SAFETY, O_WEIGHTED, TERM_NAMES,
+                                         StepIO, step_constants, step_outputs)
+from rehab_envs.metrics import (_LEVEL, _MEANS, _NSPEED, _NSTAT, SPEED_DECIMATION, STAT_NAMES,
+                                BlockSummary, EpisodeAccumulator, SummaryRoles, short_mean)
 
 
 class StepPlan(NamedTuple):
@@ -119,6 +121,20 @@ class AssistEnv(gym.Env):
         self._cap = float(np.linalg.norm(spec.plant.human_capacity))
         self._renderer = None
         self._acc = None            # the episode's accumulator (None before the first reset)
+        # the compiled step summary's constants and preallocated arrays (envs/step_kernel.py)
+        m, k = spec.plant.dim, len(c.assist_names)
+        roles = SummaryRoles(spec.plant, c, spec.patient, spec.error_tolerance, self.layout)
+        self._cfg = step_constants(roles, self._cap, spec.task, spec.reward_weights)
+        self._roles_lo, self._roles_span = roles.lo, roles.span
+        self._io_sl = StepIO(m, k)
+        self._io = np.zeros(self._io_sl.size)
+        self._io_arrays = self._io[self._io_sl.x.start:]
+        self._out = np.zeros(N_OUT)
+        self._obs64 = np.zeros(self.observation.size)
+        self._obs32 = np.zeros(self.observation.size, dtype=np.float32)
+        n_sub = spec.n_substeps
+        self._speed = np.zeros(-(-n_sub // SPEED_DECIMATION))
+        self._work = np.zeros(n_sub)
         self._n_steps = 0
 
     # -- the spec's settings, by name --------------------------------------------------------
@@ -270,39 +286,93 @@ class AssistEnv(gym.Env):
 
     def end_step(self, plan: StepPlan, block: Block):
         """Everything after the simulation ran ``plan``: metrics, reward, observation and
-        info; returns what ``step`` returns."""
+        info; returns what ``step`` returns. The summary, reward and observation are one
+        compiled call (:func:`rehab_envs.envs.step_kernel.step_outputs`, equal to
+        ``summarise_block``, ``reward_terms`` and :meth:`_obs`)."""
+        outside, des = self.prepare_step(block)
+        reward = self.compute_step(block.log)
+        return self.finish_step(plan, block, outside, des, reward)
+
+    def prepare_step(self, block: Block):
+        """The step's inputs of the compiled summary into ``_io`` (the time, the state at
+        the period's end, the task's desired state there); ``(outside, des)``."""
         spec, sim = self.env_spec, self.simulation
-        summary = summarise_block(block, spec.plant, spec.controller, spec.patient,
-                                  spec.error_tolerance)
-        self._acc.add(summary)
-        stats = self._last = summary.stats
-        reward, weighted = weighted_reward(
-            reward_terms(summary, spec.error_tolerance, self._cap), spec.reward_weights)
-        terminated = bool(summary.blown or summary.outside)
         st = sim.state
         t = st.t
+        outside = not spec.plant.contains(block.x_end)
+        des = spec.task.desired(t, sim.task_params)
+        io = self._io
+        io[0] = t
+        io[1] = block.n_steps
+        io[2] = block.blown
+        io[3] = outside
+        np.concatenate((block.x_end, block.xdot_end, des, st.assist, st.f_meas),
+                       out=self._io_arrays)
+        return outside, des
+
+    def bind_step_arrays(self, io, out, obs64, obs32, speed, work) -> None:
+        """Use these arrays (rows of a vector env's stacked ones, same shapes) for the
+        compiled step's inputs and outputs."""
+        for name, new in (("_io", io), ("_out", out), ("_obs64", obs64), ("_obs32", obs32),
+                          ("_speed", speed), ("_work", work)):
+            old = getattr(self, name)
+            if new.shape != old.shape or new.dtype != old.dtype:
+                raise ValueError(f"bind_step_arrays: {name} must be {old.dtype} {old.shape}, "
+                                 f"got {new.dtype} {new.shape}")
+            new[...] = old
+            setattr(self, name, new)
+        self._io_arrays = self._io[self._io_sl.x.start:]
+
+    @property
+    def step_constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(cfg, lo, span)`` of the compiled step (``step_outputs``' constant arguments;
+        read them, never write)."""
+        return self._cfg, self._roles_lo, self._roles_span
+
+    def compute_step(self, log) -> float:
+        """The compiled summary, reward and observation of ``log`` (the period's rows) with
+        the step's inputs already in ``_io``; the reward."""
+        return step_outputs(log, self._cfg, self._io, self._roles_lo, self._roles_span,
+                            self._out, self._obs64, self._obs32, self._speed, self._work)
+
+    def finish_step(self, plan: StepPlan, block: Block, outside: bool, des, reward: float):
+        """The Python after the compiled step: the episode's sums, termination and info."""
+        spec = self.env_spec
+        L = self._out.tolist()
+        n = block.n_done
+        stats = dict(zip(STAT_NAMES, L[_MEANS:_MEANS + len(STAT_NAMES)]))
+        safety = int(L[O_SAFETY])
+        ns = int(L[_NSPEED])
+        blown = bool(block.blown)
+        summary = BlockSummary(
+            n, L[:_NSTAT], stats, safety, blown, outside, block.assist, L[_LEVEL],
+            spec.controller.summarise_diag(block, block.assist) if n else {},
+            self._speed[:ns].copy() if n else None)
+        self._acc.add(summary)
+        self._last = stats
+        weighted = dict(zip(TERM_NAMES, L[O_WEIGHTED:O_WEIGHTED + 4]))
+        terminated = blown or outside
+        t = self.simulation.state.t
         truncated = bool(not terminated and t >= spec.task.duration_s - 1e-9)
         self._n_steps += 1
         m = spec.plant.dim
-        des = spec.task.desired(t, sim.task_params)
-        x, xd = block.x_end, block.xdot_end
+        x = block.x_end
         # plain floats and small arrays: vector envs deep-copy every info dict
         info = {"reward_terms": weighted,
                 "metrics": {"x": x, "x_des": des[:m].copy(), "assist": plan.assist.copy(),
-                            "assist_level": summary.assist_level,
+                            "assist_level": L[_LEVEL],
                             f"error_{self._acc.u}": float(np.linalg.norm(des[:m] - x)),
-                            "t_s": t, "safety_events": summary.safety_events,
-                            "action_clipped": plan.clipped,
-                            **{k: float(v) for k, v in stats.items()}}}
-        obs = self._obs(st, des, x, xd)
+                            "t_s": t, "safety_events": safety,
+                            "action_clipped": plan.clipped, **stats}}
+        obs = self._obs32.copy()
         if not np.isfinite(obs).all():
             # a non-finite state or measurement ends the episode; it is reported, not hidden
             terminated, truncated = True, False
             obs = np.where(np.isfinite(obs), obs, 0.0).astype(np.float32)
             info["termination"] = "non-finite observation"
-        elif summary.blown:
+        elif blown:
             info["termination"] = "numerical blow-up (non-finite state)"
-        elif summary.outside:
+        elif outside:
             info["termination"] = "left the plant's workspace"
         if terminated or truncated:
             self._done = True
@@ -370,7 +440,12 @@ class AssistEnv(gym.Env):
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_renderer"] = None
+        del state["_io_arrays"]          # a view of _io: rebuilt on load, not copied apart
         return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._io_arrays = self._io[self._io_sl.x.start:]
 
     def close(self):
         if self._renderer is not None:

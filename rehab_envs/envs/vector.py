@@ -42,6 +42,7 @@ from gymnasium.vector.utils import batch_space
 
 from rehab_envs.core.simulation import BatchSimulation
 from rehab_envs.envs.assist_env import AssistEnv
+from rehab_envs.envs.step_kernel import I_N, O_REWARD, step_outputs_batch
 
 AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
                    "disabled": AutoresetMode.DISABLED}
@@ -91,6 +92,18 @@ class AssistVectorEnv(VectorEnv):
         self.backend = e0.backend
         self.batch = BatchSimulation([e.simulation for e in self.envs], self.num_threads)
         N = self.num_envs
+        # the compiled step summaries of all instances in one call: every env's inputs and
+        # outputs are rows of stacked arrays (analytic backend; the instances share their
+        # constants, they are built from the same kwargs)
+        self._stacked_step = None
+        if self.batch.logs is not None and all(
+                all(np.array_equal(a, b) for a, b in zip(e.step_constants, e0.step_constants))
+                for e in self.envs):
+            arrays = [np.stack([getattr(e, name) for e in self.envs])
+                      for name in ("_io", "_out", "_obs64", "_obs32", "_speed", "_work")]
+            for i, e in enumerate(self.envs):
+                e.bind_step_arrays(*(a[i] for a in arrays))
+            self._stacked_step = arrays
         self._obs = np.zeros((N,) + e0.observation_space.shape, dtype=np.float32)
         self._autoreset = np.zeros(N, dtype=bool)
         self._ever_reset = np.zeros(N, dtype=bool)
@@ -116,11 +129,24 @@ class AssistVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {want} (num_envs, k: {N} rows, one "
                              f"of {want[1]} per instance), got {actions.shape}")
         out: list = [None] * N
-        plans = [(i, self.envs[i].begin_step(actions[i])) for i in range(N) if active[i]]
-        blocks = self.batch.run([(i, p.n_steps, p.assist, self.envs[i].np_random)
+        envs = self.envs
+        plans = [(i, envs[i].begin_step(actions[i])) for i in range(N) if active[i]]
+        blocks = self.batch.run([(i, p.n_steps, p.assist, envs[i].np_random)
                                  for i, p in plans])
-        for (i, plan), block in zip(plans, blocks):
-            out[i] = self.envs[i].end_step(plan, block)
+        if self._stacked_step is None:
+            for (i, plan), block in zip(plans, blocks):
+                out[i] = envs[i].end_step(plan, block)
+        else:
+            # AssistEnv.end_step, with the compiled part of every instance in one call
+            IO, OUT, OBS64, OBS32, SPEED, WORK = self._stacked_step
+            IO[:, I_N] = 0.0                    # inactive instances are skipped
+            ends = [envs[i].prepare_step(block) for (i, _), block in zip(plans, blocks)]
+            cfg, lo, span = envs[0].step_constants
+            step_outputs_batch(self.batch.logs, self.batch.n_done, cfg, IO, lo, span, OUT,
+                               OBS64, OBS32, SPEED, WORK, 0, N)
+            rewards = OUT[:, O_REWARD].tolist()
+            for (i, plan), block, (outside, des) in zip(plans, blocks, ends):
+                out[i] = envs[i].finish_step(plan, block, outside, des, rewards[i])
         if self.max_episode_steps is not None:
             for i, _ in plans:
                 obs, r, term, trunc, info = out[i]

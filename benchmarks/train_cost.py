@@ -1,0 +1,179 @@
+"""Where a training run's time goes, and what the learned policy returns on held-out patients.
+
+    python benchmarks/train_cost.py --env FiveBarCT-v0 --seeds 0 1 2 \\
+        [--set ppo.batch_size=128 --set ppo.n_epochs=5] [--label name] [--json out.json]
+
+One ``train.py`` run per seed, in this process (``agents.train.train`` on the config of
+``configs/<env>.yaml`` with the ``--set`` overrides, in a temporary run directory), with
+timers around its parts:
+
+- ``env_s``: the training vector env's ``step_wait`` (loops, step summaries, the policy
+  interface, autoresets; the env side of a rollout);
+- ``forward_s``: the policy's forward pass in rollouts (``policy.forward``: actions,
+  values, log-probabilities of the collected steps);
+- ``rollout_other_s``: the rest of ``collect_rollouts`` (observation normalisation,
+  the rollout buffer, tensors, the info logger) minus the callbacks timed below;
+- ``update_s``: PPO's ``train()`` (the minibatch epochs) plus GAE at the rollout's end;
+- ``eval_s``: the validation evaluations (``MetricsEvalCallback._evaluate``);
+- ``checkpoint_s``: checkpoint writes;
+- ``wall_s``: ``model.learn`` from start to end (the rest is SB3's own bookkeeping).
+
+Then the run's model that ``evaluate.py`` would evaluate (best if present, else final) is
+rolled out on the held-out ``test`` patients (``evaluate.episodes`` of them, the same
+seeds ``evaluate.py`` uses), deterministic: ``test_return`` is their mean return,
+``test_returns`` each patient's (so two configurations can be compared paired by seed and
+patient). Times are wall clock on a shared machine: compare configurations interleaved.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+
+class _Timer:
+    """Seconds per key; time spent inside a ``rollout_s`` call is also added to
+    ``<key>@rollout`` (the evaluations and checkpoints that run inside a rollout)."""
+
+    def __init__(self):
+        self.s: dict[str, float] = {}
+        self.in_rollout = False
+
+    def wrap(self, key, fn):
+        def timed(*a, **k):
+            outer = self.in_rollout
+            if key == "rollout_s":
+                self.in_rollout = True
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                dt = time.perf_counter() - t0
+                self.in_rollout = outer
+                self.s[key] = self.s.get(key, 0.0) + dt
+                if outer:
+                    self.s[key + "@rollout"] = self.s.get(key + "@rollout", 0.0) + dt
+        return timed
+
+
+def train_and_measure(env_id: str, seed: int, overrides: dict, timesteps: int | None = None
+                      ) -> dict:
+    """One timed run and its held-out return (module docstring)."""
+    import numpy as np
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    from agents import factory
+    from agents import train as train_mod
+    from agents.callbacks import AtomicCheckpointCallback, MetricsEvalCallback
+    from agents.config import config_path, load_config, with_overrides
+    from rehab_envs.baselines.rollout import run_episode
+
+    sets = {"train.seed": seed, "train.progress_bar": False, **overrides}
+    if timesteps is not None:
+        sets["train.timesteps"] = timesteps
+    cfg = with_overrides(load_config(config_path(env_id)), sets)
+    tm = _Timer()
+    venv, eval_venv = train_mod.build_envs(cfg)
+    venv.step_wait = tm.wrap("env_s", venv.step_wait)
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.buffers import RolloutBuffer
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    # class attributes, not instance ones: the model is pickled at every checkpoint
+    patched = [(ActorCriticPolicy, "forward", tm.wrap("forward_s", ActorCriticPolicy.forward)),
+               (PPO, "train", tm.wrap("update_s", PPO.train)),
+               # GAE over the finished rollout: part of the update's cost, not the rollout's
+               (RolloutBuffer, "compute_returns_and_advantage",
+                tm.wrap("gae_s", RolloutBuffer.compute_returns_and_advantage)),
+               (OnPolicyAlgorithm, "collect_rollouts",
+                tm.wrap("rollout_s", OnPolicyAlgorithm.collect_rollouts)),
+               (MetricsEvalCallback, "_evaluate", tm.wrap("eval_s", MetricsEvalCallback._evaluate)),
+               (AtomicCheckpointCallback, "save", tm.wrap("checkpoint_s",
+                                                          AtomicCheckpointCallback.save))]
+    saved = [(obj, name, getattr(obj, name)) for obj, name, _ in patched]
+    for obj, name, fn in patched:
+        setattr(obj, name, fn)
+    with tempfile.TemporaryDirectory(prefix="train_cost_") as tmp:
+        run_dir = Path(tmp) / "run"
+        run_dir.mkdir()
+        (run_dir / "config.yaml").write_text(train_mod.dump_config(cfg))
+        t0 = time.perf_counter()
+        try:
+            rc = train_mod.train(cfg, run_dir, envs=(venv, eval_venv))
+        finally:
+            for obj, name, fn in saved:
+                setattr(obj, name, fn)
+        wall = time.perf_counter() - t0
+        if rc != 0:
+            raise RuntimeError(f"training exited with {rc}")
+        env = factory.make_env(cfg)
+        policy, model_path = factory.load_policy(run_dir, cfg, env)
+        seeds = factory.patient_seeds("test", cfg.evaluate.episodes)
+        t1 = time.perf_counter()
+        returns = [run_episode(env, policy, s).values["episode_return"] for s in seeds]
+        test_s = time.perf_counter() - t1
+        env.close()
+        which = model_path.name
+    s = tm.s
+    inner = s.get("eval_s@rollout", 0.0) + s.get("checkpoint_s@rollout", 0.0)
+    other = (s.get("rollout_s", 0.0) - s.get("env_s@rollout", 0.0)
+             - s.get("forward_s@rollout", 0.0) - s.get("gae_s@rollout", 0.0) - inner)
+    return {"env": env_id, "seed": seed, "overrides": overrides, "wall_s": wall,
+            "env_s": s.get("env_s", 0.0), "forward_s": s.get("forward_s@rollout", 0.0),
+            "rollout_other_s": other, "update_s": s.get("update_s", 0.0) + s.get("gae_s", 0.0),
+            "eval_s": s.get("eval_s", 0.0), "checkpoint_s": s.get("checkpoint_s", 0.0),
+            "model": which, "test_return": float(np.mean(returns)),
+            "test_returns": [float(r) for r in returns], "test_eval_s": test_s}
+
+
+KEYS = ("wall_s", "env_s", "forward_s", "rollout_other_s", "update_s", "eval_s",
+        "checkpoint_s", "test_return")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--env", default="FiveBarCT-v0")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--timesteps", type=int, default=None, help="override train.timesteps")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets")
+    ap.add_argument("--label", default=None)
+    ap.add_argument("--json", type=Path, default=None, help="append one JSON line per run")
+    args = ap.parse_args(argv)
+    import torch
+    import yaml
+    torch.set_num_threads(1)
+    overrides = {}
+    for kv in args.sets:
+        k, _, v = kv.partition("=")
+        if not _:
+            raise SystemExit(f"--set needs KEY=VALUE, got {kv!r}")
+        overrides[k] = yaml.safe_load(v)
+    rows = []
+    for seed in args.seeds:
+        r = train_and_measure(args.env, seed, overrides, args.timesteps)
+        r["label"] = args.label or ",".join(args.sets) or "config"
+        rows.append(r)
+        print(json.dumps({k: (round(v, 2) if isinstance(v, float) else v)
+                          for k, v in r.items() if k != "test_returns"}), flush=True)
+        if args.json:
+            with open(args.json, "a") as fh:
+                fh.write(json.dumps(r) + "\n")
+    print("| quantity | " + " | ".join(f"seed {r['seed']}" for r in rows) + " | median |")
+    print("|---|" + "---|" * (len(rows) + 1))
+    for k in KEYS:
+        vals = [r[k] for r in rows]
+        print(f"| {k} | " + " | ".join(f"{v:.2f}" for v in vals)
+              + f" | {statistics.median(vals):.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
