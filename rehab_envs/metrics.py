@@ -39,9 +39,12 @@ def sparc(speed: np.ndarray, fs_hz: float, fc_hz: float = 10.0, amp_th: float = 
     if speed.size < 4 or not np.any(speed > 0):
         return float("nan")
     nfft = int(2 ** (np.ceil(np.log2(speed.size)) + 4))
-    f = np.arange(nfft) * fs_hz / nfft
-    mag = np.abs(np.fft.fft(speed, nfft))
-    mag = mag / mag.max()
+    # a real profile: the half spectrum of rfft holds every magnitude (|X(k)| = |X(N − k)|),
+    # at a third of fft's cost (equal to it within 1e-15 relative); only f ≤ fc is kept
+    spec = np.abs(np.fft.rfft(speed, nfft))
+    keep = int(np.floor(fc_hz * nfft / fs_hz)) + 2
+    f = np.arange(min(keep, spec.size)) * fs_hz / nfft
+    mag = spec[:f.size] / spec.max()
     sel = f <= fc_hz
     f, mag = f[sel], mag[sel]
     above = np.nonzero(mag >= amp_th)[0]

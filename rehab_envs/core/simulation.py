@@ -481,6 +481,8 @@ class BatchSimulation:
             return [sims[i].run(n, assist, noise) for i, n, assist, noise in requests]
         n_sub = self._LOG.shape[1]
         self._NSUB[:] = 0
+        draws = {}      # instance -> (generator, n): drawn on the worker threads
+        k = self._NOISE.shape[2]
         for i, n, assist, noise in requests:
             sim = sims[i]
             st = sim.state
@@ -492,9 +494,12 @@ class BatchSimulation:
             self._A[i] = assist
             self._T0[i] = st.t
             self._NSUB[i] = n
-            self._NOISE[i, :n] = sim._noise(n, noise)
+            if type(noise) is np.random.Generator and k:
+                draws[i] = (noise, n)
+            else:
+                self._NOISE[i, :n] = sim._noise(n, noise)
         if requests:
-            self._run_batch()
+            self._run_batch(draws)
         return [sims[i]._finish(self._S[i].copy(), self._F[i].copy(), int(self._NDONE[i]), n,
                                 assist, self._LOG[i])
                 for i, n, assist, _ in requests]
@@ -532,15 +537,27 @@ class BatchSimulation:
             setattr(st, name, views[name])
         self._bound[i] = views
 
-    def _run_batch(self) -> None:
+    def _run_batch(self, draws: dict) -> None:
         """The loops of every instance with N_SUB > 0: ranges of instances on
-        ``num_threads`` threads, each one compiled call that releases the GIL."""
+        ``num_threads`` threads, each one compiled call that releases the GIL. ``draws``:
+        the instances whose noise a generator gives, drawn by the thread that runs them
+        (numpy fills the array without the GIL: the draw is ~30 % of a five-bar step's
+        Python), the same numbers as ``Simulation.run`` draws."""
         s0 = self.simulations[0]
         args = (self._S, self._T0, s0.dt_s, self._NSUB, self._A, self._TASK_P, self._PLANT_P,
                 self._MODEL_P, self._CTRL_P, self._stacked["ctrl_mem"], self._stacked["pat_p"],
                 self._stacked["pat_mem"], self._NOISE, s0.n_patient_noise, self._F, self._LOG,
                 self._NDONE)
-        run = self._batch.run_batch
+        batch = self._batch.run_batch
+        noise = self._NOISE
+
+        def run(*a):
+            lo, hi = a[-2], a[-1]
+            for i in range(lo, hi):
+                d = draws.get(i)
+                if d is not None:
+                    d[0].standard_normal(out=noise[i, :d[1]])
+            batch(*a)
         bounds = self._bounds
         if len(bounds) == 2:
             run(*args, bounds[0], bounds[1])
