@@ -20,7 +20,8 @@ import rehab_envs  # noqa: F401
 from rehab_envs import registry
 from rehab_envs.core.simulation import Block
 from rehab_envs.envs.reward import reward_terms, weighted_reward
-from rehab_envs.envs.step_kernel import (N_OUT, O_REWARD, O_SAFETY, O_TERMS, O_WEIGHTED,
+from rehab_envs.envs.step_kernel import (N_OUT, O_ERROR, O_FINITE, O_REWARD, O_SAFETY,
+                                         O_TERMS, O_WEIGHTED,
                                          TERM_NAMES, step_constants, step_outputs)
 from rehab_envs.metrics import (_LEVEL, _MEANS, _NSPEED, _NSTAT, STAT_NAMES, SummaryRoles,
                                 pairwise_sum, summarise_block)
@@ -119,6 +120,15 @@ def test_step_kernel_equals_the_python_summary_reward_and_observation(env_id):
         u._last = ref.stats
         st = SimpleNamespace(t=t, f_meas=f_meas, assist=assist)
         assert np.array_equal(obs, u._obs(st, des, x_end, xd_end))
+        # info's error at the end (its squares summed in order: np.linalg.norm's BLAS may
+        # round differently) and the observation's finiteness
+        assert L[O_ERROR] == pytest.approx(np.linalg.norm(des[:m] - x_end), rel=1e-15)
+        assert L[O_FINITE] == 1.0
+    # a non-finite end state: the observation carries the NaN (the env terminates on it)
+    x_end[0] = np.nan
+    out, obs, *_ = _kernel(u, log, t=t, assist=assist, x_end=x_end, xd_end=xd_end, des=des,
+                           f_meas=f_meas, blown=True, outside=False)
+    assert out[O_FINITE] == 0.0 and np.isnan(obs[0]) and np.isfinite(obs[1:]).all()
     # the events of each kind occurred in some block and not in others (the draw reaches them)
     env.close()
 

@@ -50,8 +50,8 @@ from rehab_envs.core.simulation import Block, Simulation
 from rehab_envs.envs.observation import OBS_LIMIT, Observation
 from rehab_envs.envs.render import SceneRenderer
 from rehab_envs.envs.spec import RENDER_MODES, EnvSpec, RewardWeights  # noqa: F401
-from rehab_envs.envs.step_kernel import (N_OUT, O_SAFETY, O_WEIGHTED, TERM_NAMES,
-                                         StepIO, step_constants, step_outputs)
+from rehab_envs.envs.step_kernel import (N_OUT, O_ERROR, O_FINITE, O_SAFETY, O_WEIGHTED,
+                                         TERM_NAMES, StepIO, step_constants, step_outputs)
 from rehab_envs.metrics import (_LEVEL, _MEANS, _NSPEED, _NSTAT, SPEED_DECIMATION, STAT_NAMES,
                                 BlockSummary, EpisodeAccumulator, SummaryRoles, short_mean)
 
@@ -361,11 +361,11 @@ class AssistEnv(gym.Env):
         info = {"reward_terms": weighted,
                 "metrics": {"x": x, "x_des": des[:m].copy(), "assist": plan.assist.copy(),
                             "assist_level": L[_LEVEL],
-                            f"error_{self._acc.u}": float(np.linalg.norm(des[:m] - x)),
+                            f"error_{self._acc.u}": L[O_ERROR],
                             "t_s": t, "safety_events": safety,
                             "action_clipped": plan.clipped, **stats}}
         obs = self._obs32.copy()
-        if not np.isfinite(obs).all():
+        if not L[O_FINITE]:
             # a non-finite state or measurement ends the episode; it is reported, not hidden
             terminated, truncated = True, False
             obs = np.where(np.isfinite(obs), obs, 0.0).astype(np.float32)

@@ -42,7 +42,9 @@ O_TERMS = N_SUMMARY                  #: 4 unweighted terms (TERM_NAMES)
 O_WEIGHTED = O_TERMS + 4             #: 4 weighted terms
 O_REWARD = O_WEIGHTED + 4            #: their sum
 O_SAFETY = O_REWARD + 1              #: safety steps + blown + outside (BlockSummary.safety_events)
-N_OUT = O_SAFETY + 1
+O_ERROR = O_SAFETY + 1               #: ‖x_d − x‖ at the period's end (info's error_<unit>)
+O_FINITE = O_ERROR + 1               #: 1.0 if every value of the float32 observation is finite
+N_OUT = O_FINITE + 1
 
 # cfg: the roles of the summary, then these
 (C_CAP, C_PERIOD, C_DURATION, C_W_TRACK, C_W_ASSIST, C_W_PATIENT, C_W_SAFETY, C_CDIAG0,
@@ -157,8 +159,18 @@ def step_outputs(log, cfg, io, lo, span, out, obs64, obs, speed, work):
     obs64[j + 3] = out[_MEANS + 0]
     obs64[j + 4] = out[_MEANS + 2]
     obs64[j + 5] = out[_MEANS + 4]
+    finite = 1.0
     for i in range(obs64.shape[0]):
-        obs[i] = np.float32(_clip32(obs64[i]))
+        v = np.float32(_clip32(obs64[i]))
+        obs[i] = v
+        if not np.isfinite(v):
+            finite = 0.0
+    out[O_FINITE] = finite
+    e2 = 0.0
+    for i in range(m):
+        d = io[odes + i] - io[ox + i]
+        e2 += d * d
+    out[O_ERROR] = np.sqrt(e2)
     return reward
 
 
