@@ -1,19 +1,30 @@
-"""Interleaved A/B timing of the env step and the compiled loop: two checkouts, alternate processes.
+"""Interleaved A/B timing of the env step, the Python around the loop, and the vector env.
 
-    python benchmarks/env_step_ab.py --a /work/wt/old-main --b . --rounds 4
+    python benchmarks/env_step_ab.py --a /work/wt/base --b . --rounds 4
 
 Each round runs one process per checkout (``PYTHONPATH=<checkout>``, ``rehab_envs.__file__``
 printed and checked), A then B, and each process times, per env id, ``--windows`` windows
-of ``--seconds`` each: the compiled loop alone over one action period (µs per 1 kHz step),
-``env.step`` of a ``gym.make`` env (µs per env step, a fixed action, reset at episode ends),
-the same with a 1 ms action period (one control step per env step: the step's Python
-around the loop, magnified 100x) and the native vector env at N = 4 with one thread (µs per
-env step). Reported: the best
-window over all rounds (the least disturbed by other processes on a shared machine) and
-the median, A and B side by side. ``--clock cpu`` (default) times with the calling
-thread's CPU time, which leaves out the time other processes hold the core (the machine
-is shared; the vector env runs on the calling thread with one thread); ``--clock wall``
-with the wall clock. ``--worker`` is the per-process part (prints JSON).
+of ``--seconds`` each:
+
+- ``loop_us_per_1khz_step``: the compiled loop alone over one action period;
+- ``raw_step_us``: ``step`` of the raw env (``.unwrapped``: no Gymnasium wrappers), a
+  fixed action, reset at episode ends; ``python_us_per_step``: in the same windows, the
+  step's time minus the time spent inside the compiled loop's ``run`` (timed around each
+  call): the Python per env step (action, noise draw, summary, reward, observation, info,
+  the episode's sums, resets and episode summaries amortised);
+- ``env_step_us``: the same through ``gym.make``'s wrappers;
+- ``vec{N}_1thread_us`` (N = 1, 4, 16): the native vector env on the calling thread, µs per
+  env step (per instance); ``vec_python_us_per_step``: at N = 16, the same minus the time
+  inside the compiled batch of loops (``run_batch``), per instance and step;
+- ``vec{N}_us`` (N = 1, 4, 16): the vector env with its default threads (the cores this
+  process may use), µs per env step, timed on the wall clock; ``vec16_speedup`` = single
+  raw env µs per step / that (throughput of N = 16 over one env's).
+
+Reported: the best window over all rounds (the least disturbed by other processes on a
+shared machine) and the median, A and B side by side. Times on the calling thread's CPU
+clock (``--clock cpu``, default) leave out the time other processes hold the core; the
+threaded vector env is always timed on the wall clock (its work is on other threads).
+``--worker`` is the per-process part (prints JSON).
 """
 from __future__ import annotations
 
@@ -65,12 +76,61 @@ def _loop_fn(u):
                                u._pat_mem.copy(), noise, u._n_pnoise, u._F_prev, u._log)
 
 
+QUANTITIES = ("loop_us_per_1khz_step", "raw_step_us", "python_us_per_step", "env_step_us",
+              "vec1_1thread_us", "vec4_1thread_us", "vec16_1thread_us",
+              "vec_python_us_per_step", "vec1_us", "vec4_us", "vec16_us", "vec16_speedup")
+
+
+class _TimedRun:
+    """A stand-in for a compiled module whose ``name`` function is timed (CPU clock of
+    the calling thread; the loops run on it in these measurements)."""
+
+    def __init__(self, module, name):
+        self._fn = getattr(module, name)
+        self._module = module
+        self.spent = 0.0
+        setattr(self, name, self._timed)
+
+    def _timed(self, *a):
+        t0 = time.thread_time()
+        try:
+            return self._fn(*a)
+        finally:
+            self.spent += time.thread_time() - t0
+
+    def __getattr__(self, name):
+        return getattr(self._module, name)
+
+
+def _python_windows(step, timer, seconds, windows):
+    """µs per call of ``step`` outside the timed compiled function, per window."""
+    step()
+    out = []
+    for _ in range(windows):
+        n, t0, s0 = 0, time.thread_time(), timer.spent
+        while time.thread_time() - t0 < seconds:
+            step()
+            n += 1
+        out.append(((time.thread_time() - t0) - (timer.spent - s0)) / n * 1e6)
+    return out
+
+
+def _stepper(env, a):
+    def step():
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return step
+
+
 def worker(ids, seconds: float, windows: int) -> dict:
     import gymnasium as gym
     import numpy as np
 
     import rehab_envs
+    global _clock
     out = {"rehab_envs": str(Path(rehab_envs.__file__).resolve().parent)}
+    cpu = _clock
     for eid in ids:
         env = gym.make(f"rehab_envs/{eid}")
         env.reset(seed=0)
@@ -78,31 +138,39 @@ def worker(ids, seconds: float, windows: int) -> dict:
         a = np.zeros(env.action_space.shape, np.float32)
         for _ in range(5):
             env.step(a)
-
-        def step():
-            _, _, term, trunc, _ = env.step(a)
-            if term or trunc:
-                env.reset()
-        loop = _windows(_loop_fn(u), seconds, windows, u.n_substeps)
-        single = _windows(step, seconds, windows, 1)
-        fine = gym.make(f"rehab_envs/{eid}", action_period_s=u.dt_s)
-        fine.reset(seed=0)
-
-        def fine_step():
-            _, _, term, trunc, _ = fine.step(a)
-            if term or trunc:
-                fine.reset()
-        python = _windows(fine_step, seconds, windows, 1)
-        venv = gym.make_vec(f"rehab_envs/{eid}", num_envs=4,
-                            vectorization_mode="vector_entry_point", num_threads=1)
-        venv.reset(seed=0)
-        acts = np.zeros((4,) + venv.single_action_space.shape, np.float32)
-        vec = _windows(lambda: venv.step(acts), seconds, windows, 4)
-        venv.close()
-        out[eid] = {"loop_us_per_1khz_step": [v * 1e6 for v in loop],
-                    "env_step_us": [v * 1e6 for v in single],
-                    "env_step_1ms_period_us": [v * 1e6 for v in python],
-                    "vector4_us_per_env_step": [v * 1e6 for v in vec]}
+        n_sub = u.n_substeps
+        loop = _windows(_loop_fn(u), seconds, windows, n_sub)
+        raw = _windows(_stepper(u, a), seconds, windows, 1)
+        wrapped = _windows(_stepper(env, a), seconds, windows, 1)
+        sim = u.simulation
+        timer = sim._loop = _TimedRun(sim._loop, "run")
+        python = _python_windows(_stepper(u, a), timer, seconds, windows)
+        res = {"loop_us_per_1khz_step": [v * 1e6 for v in loop],
+               "raw_step_us": [v * 1e6 for v in raw],
+               "python_us_per_step": python,
+               "env_step_us": [v * 1e6 for v in wrapped]}
+        for threads in (1, None):
+            for N in (1, 4, 16):
+                venv = gym.make_vec(f"rehab_envs/{eid}", num_envs=N,
+                                    vectorization_mode="vector_entry_point", num_threads=threads)
+                venv.reset(seed=0)
+                acts = np.zeros((N,) + venv.single_action_space.shape, np.float32)
+                _clock = cpu if threads == 1 else CLOCKS["wall"]
+                try:
+                    w = _windows(lambda: venv.step(acts), seconds, windows, N)
+                finally:
+                    _clock = cpu
+                if threads == 1 and N == 16:
+                    b = venv.batch
+                    timer = b._batch = _TimedRun(b._batch, "run_batch")
+                    res["vec_python_us_per_step"] = [
+                        v / N for v in _python_windows(lambda: venv.step(acts), timer,
+                                                       seconds, windows)]
+                venv.close()
+                key = f"vec{N}_1thread_us" if threads == 1 else f"vec{N}_us"
+                res[key] = [v * 1e6 for v in w]
+        res["vec16_speedup"] = [r / v for r, v in zip(res["raw_step_us"], res["vec16_us"])]
+        out[eid] = res
     return out
 
 
@@ -145,11 +213,11 @@ def main(argv=None) -> int:
     print("| env | quantity | A best | B best | B/A best | A median | B median |")
     print("|---|---|---|---|---|---|---|")
     for eid in args.envs:
-        for q in ("loop_us_per_1khz_step", "env_step_us", "env_step_1ms_period_us",
-                  "vector4_us_per_env_step"):
+        for q in QUANTITIES:
             a = [v for run in runs["A"] for v in run[eid][q]]
             b = [v for run in runs["B"] for v in run[eid][q]]
-            print(f"| {eid} | {q} | {min(a):.2f} | {min(b):.2f} | {min(b) / min(a):.3f} | "
+            best = max if q.endswith("speedup") else min     # a speed-up: higher is better
+            print(f"| {eid} | {q} | {best(a):.2f} | {best(b):.2f} | {best(b) / best(a):.3f} | "
                   f"{statistics.median(a):.2f} | {statistics.median(b):.2f} |")
     return 0
 

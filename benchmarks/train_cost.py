@@ -23,6 +23,14 @@ rolled out on the held-out ``test`` patients (``evaluate.episodes`` of them, the
 seeds ``evaluate.py`` uses), deterministic: ``test_return`` is their mean return,
 ``test_returns`` each patient's (so two configurations can be compared paired by seed and
 patient). Times are wall clock on a shared machine: compare configurations interleaved.
+
+``--estimate`` (with ``--envs``, default all 12 single-episode ids) instead trains each env
+for ``--estimate-steps`` steps (whole rollouts) with its config, validation only at the start
+and the end, and extrapolates each part to the config's budget: the per-step parts (env,
+forward, rest of the rollout, updates) by the step ratio, the validation by the number of
+evaluations the budget has (``1 + timesteps / eval_freq``, + 1 at the start with
+``eval_at_start``). Their sum is the estimated one-seed training time per env; the total
+is the suite's training (its evaluations come on top).
 """
 from __future__ import annotations
 
@@ -64,8 +72,8 @@ class _Timer:
         return timed
 
 
-def train_and_measure(env_id: str, seed: int, overrides: dict, timesteps: int | None = None
-                      ) -> dict:
+def train_and_measure(env_id: str, seed: int, overrides: dict, timesteps: int | None = None,
+                      evaluate: bool = True) -> dict:
     """One timed run and its held-out return (module docstring)."""
     import numpy as np
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
@@ -114,6 +122,10 @@ def train_and_measure(env_id: str, seed: int, overrides: dict, timesteps: int | 
         wall = time.perf_counter() - t0
         if rc != 0:
             raise RuntimeError(f"training exited with {rc}")
+        steps = int(json.loads((run_dir / "train_summary.json").read_text())["timesteps"])
+        if not evaluate:
+            return {"env": env_id, "seed": seed, "steps": steps, "wall_s": wall,
+                    **_parts(tm.s)}
         env = factory.make_env(cfg)
         policy, model_path = factory.load_policy(run_dir, cfg, env)
         seeds = factory.patient_seeds("test", cfg.evaluate.episodes)
@@ -122,20 +134,44 @@ def train_and_measure(env_id: str, seed: int, overrides: dict, timesteps: int | 
         test_s = time.perf_counter() - t1
         env.close()
         which = model_path.name
-    s = tm.s
+    return {"env": env_id, "seed": seed, "overrides": overrides, "wall_s": wall,
+            "steps": steps, **_parts(tm.s), "model": which,
+            "test_return": float(np.mean(returns)),
+            "test_returns": [float(r) for r in returns], "test_eval_s": test_s}
+
+
+def _parts(s: dict) -> dict:
+    """The timed parts (module docstring) from the timers' sums."""
     inner = s.get("eval_s@rollout", 0.0) + s.get("checkpoint_s@rollout", 0.0)
     other = (s.get("rollout_s", 0.0) - s.get("env_s@rollout", 0.0)
              - s.get("forward_s@rollout", 0.0) - s.get("gae_s@rollout", 0.0) - inner)
-    return {"env": env_id, "seed": seed, "overrides": overrides, "wall_s": wall,
-            "env_s": s.get("env_s", 0.0), "forward_s": s.get("forward_s@rollout", 0.0),
+    return {"env_s": s.get("env_s", 0.0), "forward_s": s.get("forward_s@rollout", 0.0),
             "rollout_other_s": other, "update_s": s.get("update_s", 0.0) + s.get("gae_s", 0.0),
-            "eval_s": s.get("eval_s", 0.0), "checkpoint_s": s.get("checkpoint_s", 0.0),
-            "model": which, "test_return": float(np.mean(returns)),
-            "test_returns": [float(r) for r in returns], "test_eval_s": test_s}
+            "eval_s": s.get("eval_s", 0.0), "checkpoint_s": s.get("checkpoint_s", 0.0)}
 
 
 KEYS = ("wall_s", "env_s", "forward_s", "rollout_other_s", "update_s", "eval_s",
         "checkpoint_s", "test_return")
+
+
+def estimate(env_id: str, steps: int, overrides: dict) -> dict:
+    """One env's training time at its config's budget, extrapolated from ``steps`` steps."""
+    from agents.config import config_path, load_config
+
+    cfg = load_config(config_path(env_id))
+    t = cfg.train
+    r = train_and_measure(env_id, 0, {"train.eval_freq": 10 ** 9, "train.checkpoint_freq":
+                                      10 ** 9, **overrides}, timesteps=steps, evaluate=False)
+    done = r["steps"]
+    n_eval_short = int(t.eval_at_start) + 1
+    per_eval = r["eval_s"] / n_eval_short
+    n_eval = int(t.eval_at_start) + -(-t.timesteps // t.eval_freq)
+    k = t.timesteps / done
+    est = {q: r[q] * k for q in ("env_s", "forward_s", "rollout_other_s", "update_s")}
+    est["eval_s"] = per_eval * n_eval
+    est["total_s"] = sum(est.values())
+    return {"env": env_id, "timesteps": t.timesteps, "measured_steps": done,
+            "measured_wall_s": r["wall_s"], **est}
 
 
 def main(argv=None) -> int:
@@ -146,6 +182,10 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets")
     ap.add_argument("--label", default=None)
     ap.add_argument("--json", type=Path, default=None, help="append one JSON line per run")
+    ap.add_argument("--estimate", action="store_true",
+                    help="estimate each env's training time from a short run (docstring)")
+    ap.add_argument("--envs", nargs="*", default=None, help="ids for --estimate (default: all 12)")
+    ap.add_argument("--estimate-steps", type=int, default=8192)
     args = ap.parse_args(argv)
     import torch
     import yaml
@@ -156,6 +196,23 @@ def main(argv=None) -> int:
         if not _:
             raise SystemExit(f"--set needs KEY=VALUE, got {kv!r}")
         overrides[k] = yaml.safe_load(v)
+    if args.estimate:
+        from rehab_envs import registry
+        ids = args.envs or sorted(registry.ENVS)
+        print("| env | timesteps | env s | forward s | rollout rest s | updates s | "
+              "validation s | total s |\n|---|---|---|---|---|---|---|---|")
+        total = 0.0
+        for eid in ids:
+            e = estimate(eid, args.estimate_steps, overrides)
+            total += e["total_s"]
+            print(f"| {eid} | {e['timesteps']} | {e['env_s']:.0f} | {e['forward_s']:.0f} | "
+                  f"{e['rollout_other_s']:.0f} | {e['update_s']:.0f} | {e['eval_s']:.0f} | "
+                  f"{e['total_s']:.0f} |", flush=True)
+            if args.json:
+                with open(args.json, "a") as fh:
+                    fh.write(json.dumps(e) + "\n")
+        print(f"| all | | | | | | | {total:.0f} ({total / 60:.1f} min) |")
+        return 0
     rows = []
     for seed in args.seeds:
         r = train_and_measure(args.env, seed, overrides, args.timesteps)

@@ -199,3 +199,36 @@ def test_the_vector_env_reads_no_private_name_of_another_object():
                and not n.attr.startswith("__")
                and not (isinstance(n.value, ast.Name) and n.value.id == "self")]
     assert not foreign
+
+
+def _same_infos(a: dict, b: dict) -> None:
+    assert list(a) == list(b)
+    for k in a:
+        if isinstance(a[k], dict):
+            _same_infos(a[k], b[k])
+        else:
+            assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+            if a[k].dtype == object:
+                assert all(x is y for x, y in zip(a[k], b[k])), k
+            else:
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_merged_infos_are_gymnasiums_add_info():
+    """The vector env merges the instances' infos key by key; the result is what
+    Gymnasium's instance-by-instance ``_add_info`` gives (arrays, dtypes, masks, order),
+    including a finished instance's final observation and info and its reset info."""
+    venv = gym.make_vec("rehab_envs/FiveBarCT-v0", num_envs=3,
+                        vectorization_mode="vector_entry_point", num_threads=1)
+    venv.reset(seed=0)
+    acts = np.zeros((3, 1), np.float32)
+    res = venv.step_instances(acts, np.array([True, False, True]))
+    _, reset_info = venv.reset_instance(1, seed=4)
+    res[2][4]["episode_metrics"] = {"rms_error_m": 0.1, "completed": 1.0}
+    items = [(0, res[0][4]), (1, {"final_obs": res[0][0], "final_info": res[2][4]}),
+             (1, reset_info), (2, res[2][4])]
+    folded: dict = {}
+    for i, info in items:
+        folded = venv._add_info(folded, info, i)
+    _same_infos(venv._merge_infos(items), folded)
+    venv.close()

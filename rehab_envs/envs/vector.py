@@ -208,7 +208,7 @@ class AssistVectorEnv(VectorEnv):
                                    f"{np.flatnonzero(self._autoreset).tolist()} finished; reset "
                                    f"them with reset(options={{'reset_mask': mask}}) first")
         results = self.step_instances(actions, ~resetting)
-        infos: dict = {}
+        items: list = []        # (instance, info) in the order _add_info would merge them
         rewards = np.zeros(N)
         terminated = np.zeros(N, dtype=bool)
         truncated = np.zeros(N, dtype=bool)
@@ -220,10 +220,46 @@ class AssistVectorEnv(VectorEnv):
                 self._obs[i] = obs
                 self._autoreset[i] = terminated[i] or truncated[i]
                 if mode == AutoresetMode.SAME_STEP and self._autoreset[i]:
-                    infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                    items.append((i, {"final_obs": obs, "final_info": info}))
                     _, info = self.reset_instance(i)
-            infos = self._add_info(infos, info, i)
-        return self._obs.copy(), rewards, terminated, truncated, infos
+            items.append((i, info))
+        return self._obs.copy(), rewards, terminated, truncated, self._merge_infos(items)
+
+    def _merge_infos(self, items) -> dict:
+        """Gymnasium's ``_add_info`` of every ``(i, info)`` in order, key by key instead of
+        instance by instance (the same arrays, dtypes, masks and key order; one array
+        operation per key instead of one per key and instance)."""
+        N = self.num_envs
+        by_key: dict = {}
+        for i, info in items:
+            for key, value in info.items():
+                by_key.setdefault(key, []).append((i, value))
+        out: dict = {}
+        for key, pairs in by_key.items():
+            first = pairs[0][1]
+            idx = [i for i, _ in pairs]
+            if key == "final_obs":
+                array = np.full(N, fill_value=None, dtype=object)
+                for i, v in pairs:
+                    array[i] = v
+            elif isinstance(first, dict):
+                array = self._merge_infos(pairs)
+            else:
+                if type(first) in (int, float, bool) or issubclass(type(first), np.number):
+                    array = np.zeros(N, dtype=type(first))
+                elif isinstance(first, np.ndarray):
+                    array = np.zeros((N, *first.shape), dtype=first.dtype)
+                else:
+                    array = np.full(N, fill_value=None, dtype=object)
+                if array.dtype == object or len(set(idx)) < len(idx):
+                    for i, v in pairs:      # in order: a later value of an instance wins
+                        array[i] = v
+                else:
+                    array[idx] = [v for _, v in pairs]
+            mask = np.zeros(N, dtype=np.bool_)
+            mask[idx] = True
+            out[key], out[f"_{key}"] = array, mask
+        return out
 
     def render(self):
         """One frame per instance (``render_mode="rgb_array"``), as ``SyncVectorEnv``."""
