@@ -17,8 +17,9 @@ of ``--seconds`` each:
   env step (per instance); ``vec_python_us_per_step``: at N = 16, the same minus the time
   inside the compiled batch of loops (``run_batch``), per instance and step;
 - ``vec{N}_us`` (N = 1, 4, 16): the vector env with its default threads (the cores this
-  process may use), µs per env step, timed on the wall clock; ``vec16_speedup`` = single
-  raw env µs per step / that (throughput of N = 16 over one env's).
+  process may use), µs per env step, timed on the wall clock; ``vec16_speedup`` =
+  ``raw_step_wall_us`` (the raw env's step on the wall clock, in windows interleaved with
+  the vector env's) / ``vec16_us``: the throughput of N = 16 over one env's.
 
 Reported: the best window over all rounds (the least disturbed by other processes on a
 shared machine) and the median, A and B side by side. Times on the calling thread's CPU
@@ -78,7 +79,8 @@ def _loop_fn(u):
 
 QUANTITIES = ("loop_us_per_1khz_step", "raw_step_us", "python_us_per_step", "env_step_us",
               "vec1_1thread_us", "vec4_1thread_us", "vec16_1thread_us",
-              "vec_python_us_per_step", "vec1_us", "vec4_us", "vec16_us", "vec16_speedup")
+              "vec_python_us_per_step", "vec1_us", "vec4_us", "vec16_us", "raw_step_wall_us",
+              "vec16_speedup")
 
 
 class _TimedRun:
@@ -143,8 +145,10 @@ def worker(ids, seconds: float, windows: int) -> dict:
         raw = _windows(_stepper(u, a), seconds, windows, 1)
         wrapped = _windows(_stepper(env, a), seconds, windows, 1)
         sim = u.simulation
-        timer = sim._loop = _TimedRun(sim._loop, "run")
+        loop_module = sim._loop
+        timer = sim._loop = _TimedRun(loop_module, "run")
         python = _python_windows(_stepper(u, a), timer, seconds, windows)
+        sim._loop = loop_module
         res = {"loop_us_per_1khz_step": [v * 1e6 for v in loop],
                "raw_step_us": [v * 1e6 for v in raw],
                "python_us_per_step": python,
@@ -169,7 +173,14 @@ def worker(ids, seconds: float, windows: int) -> dict:
                 venv.close()
                 key = f"vec{N}_1thread_us" if threads == 1 else f"vec{N}_us"
                 res[key] = [v * 1e6 for v in w]
-        res["vec16_speedup"] = [r / v for r, v in zip(res["raw_step_us"], res["vec16_us"])]
+        # the single env on the wall clock too, right after the threaded N = 16 windows
+        _clock = CLOCKS["wall"]
+        try:
+            res["raw_step_wall_us"] = [v * 1e6 for v in _windows(_stepper(u, a), seconds,
+                                                                  windows, 1)]
+        finally:
+            _clock = cpu
+        res["vec16_speedup"] = [r / v for r, v in zip(res["raw_step_wall_us"], res["vec16_us"])]
         out[eid] = res
     return out
 
