@@ -16,13 +16,16 @@ timers around its parts:
 - ``update_s``: PPO's ``train()`` (the minibatch epochs) plus GAE at the rollout's end;
 - ``eval_s``: the validation evaluations (``MetricsEvalCallback._evaluate``);
 - ``checkpoint_s``: checkpoint writes;
-- ``wall_s``: ``model.learn`` from start to end (the rest is SB3's own bookkeeping).
+- ``wall_s``: ``train()`` from start to end (the rest is SB3's own bookkeeping and the
+  run directory's files).
+
+Times are the calling thread's CPU seconds by default (``--clock``).
 
 Then the run's model that ``evaluate.py`` would evaluate (best if present, else final) is
 rolled out on the held-out ``test`` patients (``evaluate.episodes`` of them, the same
 seeds ``evaluate.py`` uses), deterministic: ``test_return`` is their mean return,
 ``test_returns`` each patient's (so two configurations can be compared paired by seed and
-patient). Times are wall clock on a shared machine: compare configurations interleaved.
+patient). Compare configurations interleaved.
 
 ``--estimate`` (with ``--envs``, default all 12 single-episode ids) instead trains each env
 for ``--estimate-steps`` steps (whole rollouts) with its config, validation only at the start
@@ -47,6 +50,14 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
+#: the clock of the timed parts: the calling thread's CPU time (``--clock cpu``, default), which
+#: leaves out the time other processes hold the core on a shared machine — with
+#: ``train.vec_threads: 1`` and ``train.torch_threads: 1`` a run's work is all on this
+#: thread — or the wall clock (``--clock wall``)
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
+_clock = CLOCKS["cpu"]
+
+
 class _Timer:
     """Seconds per key; time spent inside a ``rollout_s`` call is also added to
     ``<key>@rollout`` (the evaluations and checkpoints that run inside a rollout)."""
@@ -60,11 +71,11 @@ class _Timer:
             outer = self.in_rollout
             if key == "rollout_s":
                 self.in_rollout = True
-            t0 = time.perf_counter()
+            t0 = _clock()
             try:
                 return fn(*a, **k)
             finally:
-                dt = time.perf_counter() - t0
+                dt = _clock() - t0
                 self.in_rollout = outer
                 self.s[key] = self.s.get(key, 0.0) + dt
                 if outer:
@@ -113,13 +124,13 @@ def train_and_measure(env_id: str, seed: int, overrides: dict, timesteps: int | 
         run_dir = Path(tmp) / "run"
         run_dir.mkdir()
         (run_dir / "config.yaml").write_text(train_mod.dump_config(cfg))
-        t0 = time.perf_counter()
+        t0 = _clock()
         try:
             rc = train_mod.train(cfg, run_dir, envs=(venv, eval_venv))
         finally:
             for obj, name, fn in saved:
                 setattr(obj, name, fn)
-        wall = time.perf_counter() - t0
+        wall = _clock() - t0
         if rc != 0:
             raise RuntimeError(f"training exited with {rc}")
         steps = int(json.loads((run_dir / "train_summary.json").read_text())["timesteps"])
@@ -186,7 +197,10 @@ def main(argv=None) -> int:
                     help="estimate each env's training time from a short run (docstring)")
     ap.add_argument("--envs", nargs="*", default=None, help="ids for --estimate (default: all 12)")
     ap.add_argument("--estimate-steps", type=int, default=8192)
+    ap.add_argument("--clock", choices=sorted(CLOCKS), default="cpu")
     args = ap.parse_args(argv)
+    global _clock
+    _clock = CLOCKS[args.clock]
     import torch
     import yaml
     torch.set_num_threads(1)

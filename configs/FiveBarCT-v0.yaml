@@ -59,6 +59,12 @@ select:
 # tuned: benchmarks/tune.py, 6 trials (2 pruned) of 8000 steps on training patients, objective on validation patients;
 #   best 30.06 (trial 1), median 27.53 over the 4 finished trials; 2026-12-17
 #   a small study (6 trials < 20): these values are a starting point, not a converged optimum
+# update cost (issue 21, benchmarks/train_cost.py, seeds 0-2, the best model on the 20 held-out
+#   test patients evaluate.py uses, paired against these values): batch_size 64 x 3 epochs cuts
+#   PPO's updates to ~0.35x (10 instead of 40 minibatches per rollout), return -0.21, 95% CI
+#   [-1.09, +0.68] over the 60 seed x patient pairs, [-4.4, +4.0] over the 3 seeds: not shown to
+#   be no worse, so not adopted (more seeds needed); batch_size 128 x 5 epochs was worse
+#   (-1.58 [-2.50, -0.66], seeds 0-1). The updates are ~25 % of a run's time here.
 ppo:
   learning_rate: 0.000817  # tuned
   n_steps: 64  # tuned; x 4 envs per rollout
