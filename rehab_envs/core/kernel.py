@@ -94,46 +94,100 @@ def rk4_step(deriv, s, u, f_h, p, dt):
 
 
 @njit(cache=True)
-def no_reference(t, x, xd, des, f_meas, assist, ctrl_p, mem, dt):
-    """Reference of a controller that needs no regressor."""
-    return np.zeros(x.shape[0]), np.zeros(x.shape[0])
+def no_reference(t, x, xd, des, f_meas, assist, ctrl_p, mem, dt, v=None, a=None):
+    """Reference of a controller that needs no regressor (v = a = 0)."""
+    if v is None:
+        v = np.empty(x.shape[0])
+    if a is None:
+        a = np.empty(x.shape[0])
+    v[:] = 0.0
+    a[:] = 0.0
+    return v, a
 
 
 @njit(cache=True)
-def no_regressor(s, v, a, p):
-    return np.zeros((v.shape[0], 0))
+def no_regressor(s, v, a, p, Y=None):
+    """Regressor of a plant (or a controller) without one: shape (m, 0)."""
+    if Y is None:
+        Y = np.empty((v.shape[0], 0))
+    return Y
+
+
+#: the kernel slots in the order of :func:`make_runner`'s imports: (slot, inputs, outputs).
+#: A kernel takes its inputs, then its outputs as optional out-parameters.
+KERNEL_ABI = (
+    ("task_desired", "t, task_p", "des"),
+    ("plant_observe", "s, plant_p", "x, xd"),
+    ("plant_model", "s, model_p", "x, xd, D, C, G"),
+    ("plant_regressor", "s, v, a, model_p", "Y"),
+    ("plant_actuate", "s, F_cmd, plant_p", "u, F_eff"),
+    ("plant_deriv", "s, u, f_h, plant_p", "sdot"),
+    ("plant_measure", "s, f_h, plant_p, noise", "f_meas"),
+    ("ctrl_reference", "t, x, xd, des, f_meas, assist, ctrl_p, mem, dt", "v, a"),
+    ("ctrl_control", "t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt",
+     "F_cmd, diag"),
+    ("patient_force", "t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt", "f_h, diag"),
+    ("plant_human_jacobian", "s, plant_p", "J_h"),
+)
+_SLOTS = tuple(slot for slot, _, _ in KERNEL_ABI)
+_ABI = {slot: (tuple(i.split(", ")), tuple(o.split(", "))) for slot, i, o in KERNEL_ABI}
+
+# One control step, as (outputs, kernel call) in the loop's order. The loop runs it in two
+# forms generated from this one list: `_first_step`, where the kernels allocate their
+# outputs (run's first step, which so sizes the work arrays, and `control_step`), and
+# `_step`, which passes the work arrays `w` as out-parameters and allocates nothing.
+_STEP_CALLS = (
+    ("des", "task_desired(t, task_p"),
+    ("x, xd", "plant_observe(s, plant_p"),
+    ("J_h", "plant_human_jacobian(s, plant_p"),
+    ("f_h, pdiag", "patient_force(t, x, xd, des, F_prev, J_h, pat_p, pat_mem, "
+                   "noise_row[:n_pat_noise], dt"),
+    ("f_meas", "plant_measure(s, f_h, plant_p, noise_row[n_pat_noise:]"),
+    ("xm, xdm, D, C, G", "plant_model(s, model_p"),
+    ("v, a", "ctrl_reference(t, xm, xdm, des, f_meas, assist, ctrl_p, ctrl_mem, dt"),
+    ("Y", "plant_regressor(s, v, a, model_p"),
+    ("F_cmd, cdiag", "ctrl_control(t, xm, xdm, D, C, G, Y, des, f_meas, assist, ctrl_p, "
+                     "ctrl_mem, dt"),
+    ("u, F_eff", "plant_actuate(s, F_cmd, plant_p"),
+)
+_WORK = ", ".join(outs for outs, _ in _STEP_CALLS)
+# log row: t | x | xdot | des (3m) | f_h | f_meas | F_cmd | F_eff | G_model | u | cdiag | pdiag
+# (core/layout.py LOG_ENTRIES; G_model: the controller model's gravity term, to tell gravity
+# support from assistance in the metrics)
+_LOG_BLOCKS = ("x", "xd", "des", "f_h", "f_meas", "F_cmd", "F_eff", "G", "u", "cdiag", "pdiag")
+_STEP_ARGS = ("t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem, "
+              "noise_row, n_pat_noise, F_prev, dt, log_row")
+
+
+def _step_source() -> str:
+    ind = "\n    "
+    log = ind + "log_row[0] = t" + ind + "o = 1" + "".join(
+        f"{ind}for j in range({b}.shape[0]):{ind}    log_row[o + j] = {b}[j]{ind}o += {b}.shape[0]"
+        for b in _LOG_BLOCKS)
+    first = ind.join(f"{outs} = {call})" for outs, call in _STEP_CALLS)
+    into = ind.join(f"{call}, {outs})" for outs, call in _STEP_CALLS)
+    return (f"\n\n@njit(cache=True)\ndef _first_step({_STEP_ARGS}):{ind}{first}{log}"
+            f"{ind}return ({_WORK})\n"
+            f"\n\n@njit(cache=True)\ndef _step({_STEP_ARGS}, w):{ind}({_WORK}) = w{ind}{into}"
+            f"{log}\n")
 
 
 _LOOP_SOURCE = """
 import numpy as np
 from numba import njit
+""" + _step_source() + f"""
+# the positions of u, f_h and F_eff in the work tuple
+_U, _F_H, _F_EFF = {", ".join(str(_WORK.split(", ").index(n)) for n in ("u", "f_h", "F_eff"))}
+""" + """
 
 
 @njit(cache=True)
 def control_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem,
                  noise_row, n_pat_noise, F_prev, dt, log_row):
-    m = F_prev.shape[0]
-    des = task_desired(t, task_p)
-    x, xd = plant_observe(s, plant_p)
-    J_h = plant_human_jacobian(s, plant_p)
-    f_h, pdiag = patient_force(t, x, xd, des, F_prev, J_h, pat_p, pat_mem,
-                               noise_row[:n_pat_noise], dt)
-    f_meas = plant_measure(s, f_h, plant_p, noise_row[n_pat_noise:])
-    xm, xdm, D, C, G = plant_model(s, model_p)
-    v, a = ctrl_reference(t, xm, xdm, des, f_meas, assist, ctrl_p, ctrl_mem, dt)
-    Y = plant_regressor(s, v, a, model_p)
-    F_cmd, cdiag = ctrl_control(t, xm, xdm, D, C, G, Y, des, f_meas, assist, ctrl_p, ctrl_mem, dt)
-    u, F_eff = plant_actuate(s, F_cmd, plant_p)
-    # log row: t | x | xdot | des (3m) | f_h | f_meas | F_cmd | F_eff | G_model | u | cdiag
-    # | pdiag  (G_model: the controller model's gravity term, to tell gravity support from
-    # assistance in the metrics)
-    log_row[0] = t
-    o = 1
-    for blk in (x, xd, des, f_h, f_meas, F_cmd, F_eff, G, u, cdiag, pdiag):
-        for j in range(blk.shape[0]):
-            log_row[o + j] = blk[j]
-        o += blk.shape[0]
-    return u, f_h, F_eff
+    # one step with freshly allocated outputs (the MuJoCo backend's Python path)
+    w = _first_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem,
+                    noise_row, n_pat_noise, F_prev, dt, log_row)
+    return w[_U], w[_F_H], w[_F_EFF]
 
 
 @njit(cache=True)
@@ -141,29 +195,40 @@ def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pa
         noise, n_pat_noise, F_prev, log):
     # Returns (s, F_prev, n_done); stops early (n_done < n_sub) on a non-finite state and
     # returns the last finite one, so the env can terminate instead of propagating NaN.
-    # RK4 written element by element into two work arrays: the same operations in the same
-    # order as s + 0.5*dt*k1 … s + (dt/6)*(k1 + 2 k2 + 2 k3 + k4), without allocating the
-    # ~12 temporaries of the array expressions every step.
+    # Work arrays are allocated once per call: the kernels' outputs by the first step, the
+    # RK4 stages here; every later step writes into them. RK4 is written element by element:
+    # the same operations in the same order as s + 0.5*dt*k1 … s + (dt/6)*(k1 + 2 k2 + 2 k3
+    # + k4).
     n_s = s.shape[0]
     s = s.copy()
+    F_last = F_prev.copy()
+    if n_sub <= 0:
+        return s, F_last, 0
+    w = _first_step(t0, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem,
+                    noise[0], n_pat_noise, F_last, dt, log[0])
+    u, f_h, F_eff = w[_U], w[_F_H], w[_F_EFF]
+    k1 = np.empty(n_s)
+    k2 = np.empty(n_s)
+    k3 = np.empty(n_s)
+    k4 = np.empty(n_s)
     tmp = np.empty(n_s)
     s_new = np.empty(n_s)
     h2 = 0.5 * dt
     h6 = dt / 6.0
     for k in range(n_sub):
-        t = t0 + k * dt
-        u, f_h, F_eff = control_step(t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem,
-                                     pat_p, pat_mem, noise[k], n_pat_noise, F_prev, dt, log[k])
-        k1 = plant_deriv(s, u, f_h, plant_p)
+        if k > 0:
+            _step(t0 + k * dt, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
+                  pat_mem, noise[k], n_pat_noise, F_last, dt, log[k], w)
+        plant_deriv(s, u, f_h, plant_p, k1)
         for j in range(n_s):
             tmp[j] = s[j] + h2 * k1[j]
-        k2 = plant_deriv(tmp, u, f_h, plant_p)
+        plant_deriv(tmp, u, f_h, plant_p, k2)
         for j in range(n_s):
             tmp[j] = s[j] + h2 * k2[j]
-        k3 = plant_deriv(tmp, u, f_h, plant_p)
+        plant_deriv(tmp, u, f_h, plant_p, k3)
         for j in range(n_s):
             tmp[j] = s[j] + dt * k3[j]
-        k4 = plant_deriv(tmp, u, f_h, plant_p)
+        plant_deriv(tmp, u, f_h, plant_p, k4)
         finite = True
         for j in range(n_s):
             v = s[j] + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
@@ -171,15 +236,50 @@ def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pa
             if not np.isfinite(v):
                 finite = False
         if not finite:
-            return s, F_prev, k
-        s[:] = s_new
-        F_prev = F_eff
-    return s, F_prev, n_sub
+            return s, F_last, k
+        for j in range(n_s):
+            s[j] = s_new[j]
+        for j in range(F_last.shape[0]):
+            F_last[j] = F_eff[j]
+    return s, F_last, n_sub
 """
 
-_SLOTS = ("task_desired", "plant_observe", "plant_model", "plant_regressor", "plant_actuate",
-          "plant_deriv", "plant_measure", "ctrl_reference", "ctrl_control", "patient_force",
-          "plant_human_jacobian")
+_RETURNING = "_returning"
+
+
+def _adapter_source(slot: str) -> str:
+    """An out-parameter wrapper of a kernel in the older returning form (``kernel(inputs)
+    -> outputs``): it is imported as ``<slot>_returning`` and copies into the outputs."""
+    ins, outs = _ABI[slot]
+    ind = "\n    "
+    res = ", ".join(f"r{i}" for i in range(len(outs)))
+    body = "".join(f"{ind}if {o} is None:{ind}    {o} = r{i}.copy(){ind}else:{ind}    {o}[:] = r{i}"
+                   for i, o in enumerate(outs))
+    return (f"\n\n@njit(cache=True)\ndef {slot}({', '.join(ins)}, "
+            f"{', '.join(o + '=None' for o in outs)}):{ind}{res} = {slot}{_RETURNING}("
+            f"{', '.join(ins)}){body}{ind}return {', '.join(outs)}\n")
+
+
+def kernel_abi(fn, slot: str) -> bool:
+    """Whether ``fn`` takes the slot's outputs as out-parameters (True) or returns them
+    (False, the older form the loop wraps); a clear error for any other signature."""
+    import inspect
+    ins, outs = _ABI[slot]
+    py = getattr(fn, "py_func", fn)
+    try:
+        n = len(inspect.signature(py).parameters)
+    except (TypeError, ValueError):
+        raise ValueError(f"{slot}: cannot read the signature of {fn!r}") from None
+    if n == len(ins) + len(outs):
+        return True
+    if n == len(ins):
+        return False
+    raise ValueError(f"{slot}: kernel {getattr(py, '__qualname__', fn)!r} takes {n} arguments; "
+                     f"the kernel ABI wants ({', '.join(ins)}, "
+                     f"{', '.join(o + '=None' for o in outs)}) (outputs as out-parameters) or "
+                     f"the returning form ({', '.join(ins)}) -> ({', '.join(outs)})")
+
+
 _RUNNERS: dict = {}
 
 
@@ -228,22 +328,28 @@ _LOOP_IMPORT = re.compile(r"from (\S+) import (\S+) as (\S+)")
 
 def loop_module(where) -> tuple[str, str]:
     """(module name, source) of the loop importing the kernels ``where`` = [(module, name)]
-    in slot order; the name hashes the kernels' names and :func:`_source_digest`, so every
-    source version has its own file."""
+    in slot order; an entry (module, name, "returning") is a kernel of the older returning
+    form, imported as ``<slot>_returning`` behind an out-parameter wrapper. The name hashes
+    the kernels' names and :func:`_source_digest`, so every source version has its own file."""
     where = [tuple(w) for w in where]
-    digest = _source_digest(mod for mod, _ in where)
+    digest = _source_digest(w[0] for w in where)
     names = hashlib.sha256(repr(where).encode()).hexdigest()[:12]
     lines = [_LOOP_HEADER,
-             *(f"from {mod} import {name} as {slot}" for (mod, name), slot in zip(where, _SLOTS))]
-    return f"{LOOP_PREFIX}{names}_{digest}", "\n".join(lines) + "\n" + _LOOP_SOURCE
+             *(f"from {w[0]} import {w[1]} as {slot}{_RETURNING if len(w) > 2 else ''}"
+               for w, slot in zip(where, _SLOTS))]
+    adapters = "".join(_adapter_source(slot) for w, slot in zip(where, _SLOTS) if len(w) > 2)
+    return (f"{LOOP_PREFIX}{names}_{digest}",
+            "\n".join(lines) + "\n" + _LOOP_SOURCE + adapters)
 
 
-def parse_loop_imports(text: str) -> list[tuple[str, str]]:
-    """The (module, name) pairs a generated loop module imports, in slot order."""
+def parse_loop_imports(text: str) -> list[tuple]:
+    """The kernels a generated loop module imports, in slot order, as :func:`loop_module`
+    takes them."""
     head = text.split("\n\n", 1)[0].splitlines()
     if not head or head[0] != _LOOP_HEADER:
         return []
-    return [m.group(1, 2) for m in map(_LOOP_IMPORT.fullmatch, head[1:]) if m]
+    return [m.group(1, 2) + (("returning",) if m.group(3).endswith(_RETURNING) else ())
+            for m in map(_LOOP_IMPORT.fullmatch, head[1:]) if m]
 
 
 def cache_dir() -> Path:
@@ -267,7 +373,8 @@ def make_runner(desired, observe, model, regressor, actuate, deriv, measure, con
     key = fns
     if key in _RUNNERS:
         return _RUNNERS[key]
-    where = [kernel_import_path(fn, slot) for fn, slot in zip(fns, _SLOTS)]
+    where = [kernel_import_path(fn, slot) + (() if kernel_abi(fn, slot) else ("returning",))
+             for fn, slot in zip(fns, _SLOTS)]
     modname, text = loop_module(where)
     path = cache_dir() / f"{modname}.py"
     if not path.exists() or path.read_text() != text:

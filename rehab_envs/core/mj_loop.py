@@ -108,7 +108,7 @@ _SOURCE = """
 import numpy as np
 from numba import njit
 
-from {loop} import control_step
+from {loop} import _first_step, _step, _U, _F_H, _F_EFF
 from {apply_mod} import {apply_name} as plant_mj_apply
 from {state_mod} import {state_name} as plant_mj_state
 
@@ -116,19 +116,27 @@ from {state_mod} import {state_name} as plant_mj_state
 @njit(cache=True)
 def run_mujoco(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
                pat_mem, noise, n_pat_noise, F_prev, log, fns, mp, dp, mj):
-    # the Python path of Simulation.run (MuJoCo backend), compiled: (s, F_prev, n_done)
+    # the Python path of Simulation.run (MuJoCo backend), compiled: (s, F_prev, n_done);
+    # the control step's work arrays allocated by its first step, as in the loop's run
+    F_last = F_prev.copy()
+    if n_sub <= 0:
+        return s, F_last, 0
+    w = _first_step(t0, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem,
+                    noise[0], n_pat_noise, F_last, dt, log[0])
+    u, f_h, F_eff = w[_U], w[_F_H], w[_F_EFF]
     for k in range(n_sub):
-        u, f_h, F_eff = control_step(t0 + k * dt, s, assist, task_p, plant_p, model_p, ctrl_p,
-                                     ctrl_mem, pat_p, pat_mem, noise[k], n_pat_noise, F_prev,
-                                     dt, log[k])
+        if k > 0:
+            _step(t0 + k * dt, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
+                  pat_mem, noise[k], n_pat_noise, F_last, dt, log[k], w)
         plant_mj_apply(fns, mp, dp, mj, u, f_h, plant_p)
         fns[0](mp, dp)
         s_new = plant_mj_state(fns, mp, dp, mj, plant_p)
         if not np.all(np.isfinite(s_new)):
-            return s, F_prev, k
+            return s, F_last, k
         s = s_new
-        F_prev = F_eff
-    return s, F_prev, n_sub
+        for j in range(F_last.shape[0]):
+            F_last[j] = F_eff[j]
+    return s, F_last, n_sub
 """
 
 _MODULES: dict = {}
