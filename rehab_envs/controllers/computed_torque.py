@@ -25,7 +25,7 @@ from numba import njit
 
 from rehab_envs.core.components import Assistance, Controller
 from rehab_envs.core.layout import Entry, Layout, affine_index, block_index
-from rehab_envs.core.linalg import lambda_max_sym, mv
+from rehab_envs.core.linalg import lambda_max_sym
 
 # ---- ctrl_p and diag (declared once, core/layout.py): the kernel's offsets and the packing
 CT_PARAMS = (
@@ -41,7 +41,7 @@ _N_DIAG = len(DIAG_NAMES)
 
 
 @njit(cache=True)
-def ct_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
+def ct_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt, F=None, diag=None):
     """``ctrl_p`` as declared in :data:`CT_PARAMS` (scale_ff, K_p (m), K_d (m));
     ``assist = [g]``.
 
@@ -50,21 +50,31 @@ def ct_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
     impedance limit (the UHP's 400 N/m) check.
     """
     m = x.shape[0]
+    if F is None:
+        F = np.empty(m)
+    if diag is None:
+        diag = np.empty(_N_DIAG)
     o_kp, o_kd = _O.kp + _OM.kp * m, _O.kd + _OM.kd * m
     g = assist[0]
     ff_scale = g if ctrl_p[_O.scale_feedforward] > 0.5 else 1.0
-    acc = np.empty(m)
     en = 0.0
     for i in range(m):
         e = des[i] - x[i]
-        ed = des[m + i] - xd[i]
         en += e * e
-        acc[i] = ff_scale * des[2 * m + i] + g * (ctrl_p[o_kp + i] * e + ctrl_p[o_kd + i] * ed)
-    F = mv(D, acc) + mv(C, xd) + G
+    # F = D̂ a + Ĉ ẋ + Ĝ with a_j = ff·ẍ_d,j + g (K_p,j e_j + K_d,j ė_j), recomputed per row
+    # (m ≤ 4) instead of stored
+    for i in range(m):
+        acc_d = 0.0
+        acc_c = 0.0
+        for j in range(m):
+            a_j = ff_scale * des[2 * m + j] + g * (ctrl_p[o_kp + j] * (des[j] - x[j])
+                                                   + ctrl_p[o_kd + j] * (des[m + j] - xd[j]))
+            acc_d += D[i, j] * a_j
+            acc_c += C[i, j] * xd[j]
+        F[i] = acc_d + acc_c + G[i]
     kp_max = 0.0
     for i in range(m):
         kp_max = max(kp_max, ctrl_p[o_kp + i])
-    diag = np.empty(_N_DIAG)
     diag[_D.error_norm] = np.sqrt(en)
     diag[_D.gain] = g
     diag[_D.stiffness_n_per_m] = g * kp_max * lambda_max_sym(D)

@@ -10,11 +10,12 @@ from numba import njit
 
 
 @njit(cache=True)
-def mm(A, B):
+def mm(A, B, out=None):
     """A @ B."""
     n, k = A.shape
     m = B.shape[1]
-    out = np.zeros((n, m))
+    if out is None:
+        out = np.empty((n, m))
     for i in range(n):
         for j in range(m):
             acc = 0.0
@@ -25,11 +26,12 @@ def mm(A, B):
 
 
 @njit(cache=True)
-def mtm(A, B):
+def mtm(A, B, out=None):
     """Aᵀ @ B."""
     k, n = A.shape
     m = B.shape[1]
-    out = np.zeros((n, m))
+    if out is None:
+        out = np.empty((n, m))
     for i in range(n):
         for j in range(m):
             acc = 0.0
@@ -40,10 +42,11 @@ def mtm(A, B):
 
 
 @njit(cache=True)
-def mv(A, x):
+def mv(A, x, out=None):
     """A @ x."""
     n, k = A.shape
-    out = np.zeros(n)
+    if out is None:
+        out = np.empty(n)
     for i in range(n):
         acc = 0.0
         for r in range(k):
@@ -53,10 +56,11 @@ def mv(A, x):
 
 
 @njit(cache=True)
-def mtv(A, x):
+def mtv(A, x, out=None):
     """Aᵀ @ x."""
     k, n = A.shape
-    out = np.zeros(n)
+    if out is None:
+        out = np.empty(n)
     for i in range(n):
         acc = 0.0
         for r in range(k):
@@ -66,10 +70,11 @@ def mtv(A, x):
 
 
 @njit(cache=True)
-def inv2(M):
+def inv2(M, out=None):
     """Inverse of a 2x2 matrix (inf/NaN if singular: callers check finiteness)."""
     det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-    out = np.empty((2, 2))
+    if out is None:
+        out = np.empty((2, 2))
     out[0, 0] = M[1, 1] / det
     out[0, 1] = -M[0, 1] / det
     out[1, 0] = -M[1, 0] / det
@@ -102,6 +107,44 @@ def solve(A, b):
         for j in range(c + 1, n):
             acc -= M[c, j] * x[j]
         x[c] = acc / M[c, c]
+    return x
+
+
+@njit(cache=True)
+def solve_t(A, b, x):
+    """Solve Aᵀ x = b into ``x`` (``b`` may be ``x``): :func:`solve` of ``A.T`` with the same
+    operations in the same order, without its copies for n <= 2 and for A = I (the patient's
+    J_h on end-point plants), where it is exactly x = b."""
+    n = A.shape[0]
+    ident = True
+    for i in range(n):
+        for j in range(n):
+            if A[i, j] != (1.0 if i == j else 0.0):
+                ident = False
+    if ident:
+        for i in range(n):
+            x[i] = b[i]
+        return x
+    if n == 1:
+        x[0] = b[0] / A[0, 0]
+        return x
+    if n == 2:
+        # M = Aᵀ: M00 = A00, M01 = A10, M10 = A01, M11 = A11; pivot on column 0
+        m00, m01, m10, m11 = A[0, 0], A[1, 0], A[0, 1], A[1, 1]
+        b0, b1 = b[0], b[1]
+        if abs(m10) > abs(m00):
+            m00, m01, m10, m11 = m10, m11, m00, m01
+            b0, b1 = b1, b0
+        f = m10 / m00
+        m11 -= f * m01
+        b1 -= f * b0
+        x1 = b1 / m11
+        x[1] = x1
+        x[0] = (b0 - m01 * x1) / m00
+        return x
+    r = solve(A.T, b)
+    for i in range(n):
+        x[i] = r[i]
     return x
 
 

@@ -11,9 +11,12 @@ from numba import njit
 
 
 @njit(cache=True)
-def ideal_measure(s, f_h, p, noise):
+def ideal_measure(s, f_h, p, noise, f_meas=None):
     """``measure`` of a plant with an ideal force sensor: the patient's force itself."""
-    return f_h.copy()
+    if f_meas is None:
+        f_meas = np.empty(f_h.shape[0])
+    f_meas[:] = f_h
+    return f_meas
 
 
 @njit(cache=True)

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from rehab_envs.core.components import Patient
-from rehab_envs.core.linalg import mtv, solve
+from rehab_envs.core.linalg import mtv, solve_t
 from rehab_envs.patients import layout as L
 from rehab_envs.patients.fatigue import L_D_PER_S, L_R_PER_S, REST_TARGET_LOAD, three_cc_r_1d
 from rehab_envs.patients.layout import MS, MV, N_DIAG, N_MS, N_MV, N_PS, D, S, V
@@ -35,18 +35,28 @@ from rehab_envs.patients.voluntary import (buffer_length, clip_1d, delay_index, 
 from rehab_envs.patients.wrong_intent import wrong_intent_update
 
 
+# impaired_force keeps τ_int and τ_vol in its diag output until the diag is written
+assert 2 * L.MAX_DIM <= N_DIAG
+
+
 @njit(cache=True)
-def impaired_force(t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt):
+def impaired_force(t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt, f_h=None, diag=None):
     """The patient kernel (ABI of :mod:`rehab_envs.core.kernel`).
 
     Intent is formed in interaction coordinates; fatigue, motor noise and the capacity limit
     act on the patient's *joints* — on ``τ = J_hᵀ f`` with ``f = J_h^{-T} τ`` back at the
     hand — so on the five-bar the force a patient can produce depends on the arm's posture
     (peng eq 14). For end-point plants J_h = I and this is the per-coordinate limit.
-    Tremor and reflexes act in interaction coordinates. The only allocations per step are a
-    few m-vectors (this runs 1,000 times per simulated second).
+    Tremor and reflexes act in interaction coordinates. With ``f_h`` and ``diag`` given it
+    allocates nothing: the intermediate m-vectors live in the outputs until they are written
+    (f_int and then f_vol in ``f_h``; τ_int and τ_vol in ``diag``, 2m <= N_DIAG).
     """
     m = x.shape[0]
+    if f_h is None:
+        f_h = np.empty(m)
+    if diag is None:
+        diag = np.empty(N_DIAG)
+    f_int = f_h
     p = pat_p
     # vector-field offsets (layout.py): pat_p and mem
     o_cap, o_mass = N_PS + V.capacity * m, N_PS + V.mass * m
@@ -80,7 +90,6 @@ def impaired_force(t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt):
 
     # 1. voluntary intent per interaction coordinate: perceived error now and τ ago
     #    (ring buffer row = [e (m), ė (m)])
-    f_int = np.empty(m)
     e2 = 0.0
     for i in range(m):
         e = des[i] + mem[o_wi + i] - x[i]
@@ -97,8 +106,8 @@ def impaired_force(t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt):
 
     # 2. at the patient's joints: target load -> 3CC-r -> residual capacity limits the
     #    torque; signal-dependent OU motor noise (noise[0:m]) on each joint's command
-    tau_int = mtv(J_h, f_int)
-    tau_vol = np.empty(m)
+    tau_int = mtv(J_h, f_int, diag[:m])
+    tau_vol = diag[m:2 * m]
     mf_sum = tl_sum = 0.0
     for j in range(m):
         cap = p[o_cap + j]
@@ -112,10 +121,9 @@ def impaired_force(t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt):
         tau_vol[j] = clip_1d(tau_int[j] * (1.0 + sigma_n * n), cap * (1.0 - mf))
         mf_sum += mf
         tl_sum += tl
-    f_vol = solve(J_h.T, tau_vol)
+    f_vol = solve_t(J_h, tau_vol, f_h)
 
     # 3. involuntary, in interaction coordinates: tremor (noise[m:2m]) and stretch reflex
-    f_h = np.empty(m)
     fv2 = ft2 = fs2 = pw = pw_vol = 0.0
     for i in range(m):
         ph, f_tr = tremor_1d(mem[o_phase + i], noise[m + i], p[o_tamp + i], dphase, sigma_ph)
@@ -124,19 +132,19 @@ def impaired_force(t, x, xdot, des, F_robot, J_h, pat_p, mem, noise, dt):
                                       mem[o_above + i], p[o_sg + i], v_th, a_r, a_c,
                                       p[o_cf + i])
         mem[o_refl + i], mem[o_catch + i], mem[o_above + i] = rf, ca, ab
-        f_h[i] = f_vol[i] + f_tr + f_sp
-        fv2 += f_vol[i] * f_vol[i]
+        fv = f_vol[i]               # f_vol is f_h: read before it is overwritten
+        f_h[i] = fv + f_tr + f_sp
+        fv2 += fv * fv
         ft2 += f_tr * f_tr
         fs2 += f_sp * f_sp
         pw += f_h[i] * xdot[i]
-        pw_vol += f_vol[i] * xdot[i]
+        pw_vol += fv * xdot[i]
 
     # slacking: effort follows the perceived error (used from the next step)
     e_norm = np.sqrt(e2)
     mem[MS.effort] = effort_update(effort, e_norm, p[S.slack_error_full], p[S.slack_rate],
                                    p[S.effort_min], dt)
 
-    diag = np.empty(N_DIAG)
     diag[D.voluntary_force] = np.sqrt(fv2)
     diag[D.effort] = effort
     diag[D.capacity_frac] = 1.0 - mf_sum / m

@@ -21,20 +21,28 @@ _P = PENG_PARAMS.index("PengParams")      # offsets (ints, frozen by numba)
 
 
 @njit(cache=True)
-def peng_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
+def peng_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt, f=None, diag=None):
     """peng eqs 27-28; ``pat_p`` as :data:`PENG_PARAMS` (amplitude N, period T_d s)."""
     w = 2.0 * np.pi / pat_p[_P.period]
     a = pat_p[_P.amplitude] * np.sin(2.0 * w * t)
-    f = np.empty(2)
+    if f is None:
+        f = np.empty(2)
+    if diag is None:
+        diag = np.empty(0)
     f[0] = a * np.cos(w * t)
     f[1] = a * np.sin(w * t)
-    return f, np.empty(0)
+    return f, diag
 
 
 @njit(cache=True)
-def constant_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
+def constant_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt, f=None, diag=None):
     """``pat_p`` is the force itself (interaction coordinates)."""
-    return pat_p.copy(), np.empty(0)
+    if f is None:
+        f = np.empty(pat_p.shape[0])
+    if diag is None:
+        diag = np.empty(0)
+    f[:] = pat_p
+    return f, diag
 
 
 class PengDisturbance(Patient):

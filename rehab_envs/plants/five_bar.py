@@ -180,14 +180,16 @@ def branch_geometry(x, y, p, i):
     dy = y - p[_P_BASE + 2 * i + 1]
     r2 = dx * dx + dy * dy
     r = np.sqrt(r2)
-    a = (la * la - lb * lb + r2) / (2.0 * r)
+    ir = 1.0 / r                  # reciprocals: 3 divisions instead of 7 (1 ulp rounding)
+    a = (la * la - lb * lb + r2) * (0.5 * ir)
     h2 = la * la - a * a
     h = np.sqrt(h2) if h2 >= 0.0 else np.nan
     # φ > 0 puts the elbow clockwise of the base→X line, i.e. on the −perp(d) side
     side = -p[_P_SIGN + i]
-    ex = (a * dx - side * h * dy) / r
-    ey = (a * dy + side * h * dx) / r
-    return ex / la, ey / la, (dx - ex) / lb, (dy - ey) / lb
+    ex = (a * dx - side * h * dy) * ir
+    ey = (a * dy + side * h * dx) * ir
+    ila, ilb = 1.0 / la, 1.0 / lb
+    return ex * ila, ey * ila, (dx - ex) * ilb, (dy - ey) * ilb
 
 
 # 2x2 matrices in the hot path are tuples (a00, a01, a10, a11): stack values, no allocation.
@@ -319,19 +321,44 @@ def robot_jacobian(X, p):
 
 
 @njit(cache=True)
-def observe(s, p):
-    return s[:2].copy(), s[2:4].copy()
+def _put(A, out):
+    out[0, 0] = A[0]
+    out[0, 1] = A[1]
+    out[1, 0] = A[2]
+    out[1, 1] = A[3]
+    return out
 
 
 @njit(cache=True)
-def model(s, p):
+def observe(s, p, x=None, xd=None):
+    if x is None:
+        x = np.empty(2)
+    if xd is None:
+        xd = np.empty(2)
+    x[0], x[1], xd[0], xd[1] = s[0], s[1], s[2], s[3]
+    return x, xd
+
+
+@njit(cache=True)
+def model(s, p, x=None, xd=None, D=None, C=None, G=None):
     """Task-space model (x, ẋ, D̂, Ĉ, Ĝ = 0: the plane is horizontal)."""
-    D, C = task_dynamics(s[:2], s[2:4], p)
-    return s[:2].copy(), s[2:4].copy(), D, C, np.zeros(2)
+    if D is None:
+        D = np.empty((2, 2))
+    if C is None:
+        C = np.empty((2, 2))
+    if G is None:
+        G = np.empty(2)
+    x, xd = observe(s, p, x, xd)
+    Dt, Ct = _task_dynamics(s[0], s[1], s[2], s[3], p)
+    _put(Dt, D)
+    _put(Ct, C)
+    G[0] = 0.0
+    G[1] = 0.0
+    return x, xd, D, C, G
 
 
 @njit(cache=True)
-def actuate(s, F_cmd, p):
+def actuate(s, F_cmd, p, tau=None, F_eff=None):
     """Motor torques τ = J_rᵀ F (eq 20) saturated at ±limit, and the force they produce."""
     Jr = _robot_jacobian(s[0], s[1], p)
     t0, t1 = _tvec(Jr, F_cmd[0], F_cmd[1])
@@ -339,18 +366,90 @@ def actuate(s, F_cmd, p):
     t0 = min(max(t0, -lim), lim)
     t1 = min(max(t1, -lim), lim)
     f0, f1 = _tvec(_inv(Jr), t0, t1)
-    tau = np.empty(2)
+    if tau is None:
+        tau = np.empty(2)
+    if F_eff is None:
+        F_eff = np.empty(2)
     tau[0] = t0
     tau[1] = t1
-    F_eff = np.empty(2)
     F_eff[0] = f0
     F_eff[1] = f1
     return tau, F_eff
 
 
 @njit(cache=True)
-def deriv(s, u, f_h, p):
-    """ṡ for s = [x, y, ẋ, ẏ]: Ẍ = D̂⁻¹ (J_r^{-T} τ + f_h − Ĉ Ẋ) (eq 15)."""
+def deriv(s, u, f_h, p, out=None):
+    """ṡ for s = [x, y, ẋ, ẏ]: Ẍ = D̂⁻¹ (J_r^{-T} τ + f_h − Ĉ Ẋ) (eq 15).
+
+    The same equations as :func:`model` and :func:`actuate` with the fewest operations: each
+    branch's geometry once (the robot Jacobian reuses branches 1 and 2), Ĉ Ẋ as
+    Σ J_i^{-T}(C_i q̇_i − D_i J_i^{-1} J̇_i q̇_i) (vectors, no matrix products),
+    J_r^{-T} τ = Bᵀ A⁻¹ τ (A diagonal), 2×2 inverses by one reciprocal of the determinant.
+    """
+    if out is None:
+        out = np.empty(4)
+    x, y, vx, vy = s[0], s[1], s[2], s[3]
+    D00 = D01 = D11 = 0.0
+    cv0 = cv1 = 0.0
+    B00 = B01 = B10 = B11 = A00 = A11 = 0.0
+    for i in range(3):
+        ka, kb = _BRANCH_LINKS[i]
+        la, lsa, ma, ia = _link(p, ka)
+        lb, lsb, mb, ib = _link(p, kb)
+        u1x, u1y, u2x, u2y = branch_geometry(x, y, p, i)
+        # J_i = [[j00, j01], [j10, j11]] and its inverse [[a, b], [c, d]]
+        j00, j01 = -la * u1y - lb * u2y, -lb * u2y
+        j10, j11 = la * u1x + lb * u2x, lb * u2x
+        r = 1.0 / (j00 * j11 - j01 * j10)
+        ja, jb, jc, jd = j11 * r, -j01 * r, -j10 * r, j00 * r
+        qd0 = ja * vx + jb * vy
+        qd1 = jc * vx + jd * vy
+        cphi = u1x * u2x + u1y * u2y
+        sphi = u1x * u2y - u1y * u2x
+        d00 = ma * lsa * lsa + mb * (la * la + lsb * lsb + 2.0 * la * lsb * cphi) + ia + ib
+        d01 = mb * (lsb * lsb + la * lsb * cphi) + ib
+        d11 = mb * lsb * lsb + ib
+        h = -mb * la * lsb * sphi
+        # D̂ += J⁻ᵀ D_i J⁻¹ (symmetric)
+        p00, p01 = d00 * ja + d01 * jc, d00 * jb + d01 * jd
+        p10, p11 = d01 * ja + d11 * jc, d01 * jb + d11 * jd
+        D00 += ja * p00 + jc * p10
+        D01 += ja * p01 + jc * p11
+        D11 += jb * p01 + jd * p11
+        # J̇_i q̇_i: the end's centripetal acceleration; z = J_i⁻¹ J̇_i q̇_i
+        w12 = qd0 + qd1
+        e0 = -la * u1x * qd0 * qd0 - lb * u2x * w12 * w12
+        e1 = -la * u1y * qd0 * qd0 - lb * u2y * w12 * w12
+        z0 = ja * e0 + jb * e1
+        z1 = jc * e0 + jd * e1
+        w0 = h * qd1 * qd0 + h * w12 * qd1 - (d00 * z0 + d01 * z1)
+        w1 = -h * qd0 * qd0 - (d01 * z0 + d11 * z1)
+        cv0 += ja * w0 + jc * w1
+        cv1 += jb * w0 + jd * w1
+        if i < 2:      # row i of B and A_ii of J_r = B⁻¹A (see _robot_jacobian)
+            dx = x - p[_P_BASE + 2 * i]
+            if i == 0:
+                B00, B01 = dx - la * u1x, y - la * u1y
+                A00 = la * (y * u1x - dx * u1y)
+            else:
+                B10, B11 = dx - la * u1x, y - la * u1y
+                A11 = la * (y * u1x - dx * u1y)
+    # J_r^{-T} τ = Bᵀ A⁻¹ τ
+    t0, t1 = u[0] / A00, u[1] / A11
+    r0 = B00 * t0 + B10 * t1 + f_h[0] - cv0
+    r1 = B01 * t0 + B11 * t1 + f_h[1] - cv1
+    rd = 1.0 / (D00 * D11 - D01 * D01)
+    out[0] = vx
+    out[1] = vy
+    out[2] = (D11 * r0 - D01 * r1) * rd
+    out[3] = (D00 * r1 - D01 * r0) * rd
+    return out
+
+
+@njit(cache=True)
+def deriv_reference(s, u, f_h, p):
+    """:func:`deriv` from the model's matrices (D̂, Ĉ of :func:`_task_dynamics`, J_r of
+    :func:`_robot_jacobian`), term by term as printed: the test oracle of the fast form."""
     D, C = _task_dynamics(s[0], s[1], s[2], s[3], p)
     Jr = _robot_jacobian(s[0], s[1], p)
     fa0, fa1 = _tvec(_inv(Jr), u[0], u[1])
@@ -365,19 +464,21 @@ def deriv(s, u, f_h, p):
 
 
 @njit(cache=True)
-def human_jacobian(s, p):
+def human_jacobian(s, p, J=None):
     """J_3 of the patient's arm (branch 3) at the handle: Ẋ = J_3 [θ̇_shoulder, θ̇_elbow];
     the patient's joint torques τ_3 act at the hand as f_h = J_3^{-T} τ_3 (eq 14)."""
     ka, kb = _BRANCH_LINKS[2]
-    return _to_array(branch_jacobian(*branch_geometry(s[0], s[1], p, 2),
-                                     p[_P_LINK + 4 * ka], p[_P_LINK + 4 * kb]))
+    if J is None:
+        J = np.empty((2, 2))
+    return _put(branch_jacobian(*branch_geometry(s[0], s[1], p, 2),
+                                p[_P_LINK + 4 * ka], p[_P_LINK + 4 * kb]), J)
 
 
 measure = ideal_measure   # an ideal handle force sensor (Peng's controller does not use f_h)
 
 
 @njit(cache=True)
-def regressor(s, v, a, p):
+def regressor(s, v, a, p, Y=None):
     """Y(s, v, a) with ``Y @ theta = D̂ a + Ĉ(s, ẋ) v``, linear in the inertial parameters.
 
     Each branch's D_i, C_i are linear in ``π_i = [m_a ls_a² + I_a + m_b l_a², m_b ls_b² + I_b,
@@ -385,7 +486,8 @@ def regressor(s, v, a, p):
     three branches' π_i (9 parameters, see :func:`theta`). With the joint-space reference
     q̇_r = J⁻¹v, q̈_r = J⁻¹(a − J̇ q̇_r): J^{-T}(D q̈_r + C q̇_r) = D̂ a + Ĉ v.
     """
-    Y = np.zeros((2, 9))
+    if Y is None:
+        Y = np.empty((2, 9))
     for i in range(3):
         ka, kb = _BRANCH_LINKS[i]
         la = _link(p, ka)[0]

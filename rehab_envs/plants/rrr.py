@@ -428,30 +428,47 @@ def joint_regressor(q, qd, qr_d, qr_dd, p):
 # ---- the kernel ABI ---------------------------------------------------------------------
 
 @njit(cache=True)
-def observe(s, p):
-    q = s[:3]
-    J = jacobian(q, p)
-    return forward_kinematics(q, p), mv(J, s[3:6])
+def observe(s, p, x=None, xd=None):
+    if x is None:
+        x = np.empty(3)
+    if xd is None:
+        xd = np.empty(3)
+    l1, l2, l3 = p[_P_LEN_], p[_P_LEN_ + 1], p[_P_LEN_ + 2]
+    c1, s1 = np.cos(s[0]), np.sin(s[0])
+    c2, s2 = np.cos(s[1]), np.sin(s[1])
+    c23, s23 = np.cos(s[1] + s[2]), np.sin(s[1] + s[2])
+    # forward_kinematics and J q̇ (jacobian_and_rate's J), each term once
+    rho = l2 * c2 + l3 * c23
+    r2 = -l2 * s2 - l3 * s23
+    r3 = -l3 * s23
+    x[0] = rho * c1
+    x[1] = l1 + l2 * s2 + l3 * s23
+    x[2] = -rho * s1
+    qd0, qd1, qd2 = s[3], s[4], s[5]
+    xd[0] = (-rho * s1) * qd0 + (c1 * r2) * qd1 + (c1 * r3) * qd2
+    xd[1] = 0.0 * qd0 + rho * qd1 + (l3 * c23) * qd2
+    xd[2] = (-rho * c1) * qd0 + (-s1 * r2) * qd1 + (-s1 * r3) * qd2
+    return x, xd
 
 
 @njit(cache=True)
-def task_model(s, p):
+def task_model(s, p, x=None, xd=None, D_out=None, C_out=None, G_out=None):
     """(x, ẋ, D̂, Ĉ, Ĝ): D̂ = J⁻ᵀMJ⁻¹, Ĉ = J⁻ᵀ(C − M J⁻¹ J̇)J⁻¹, Ĝ = J⁻ᵀ g."""
     q = s[:3]
     qd = s[3:6]
     M, C, g = joint_dynamics(q, qd, p)
     J, Jd = jacobian_and_rate(q, qd, p)
     Ji = _inv3(J)
-    D = mtm(Ji, mm(M, Ji))
-    Cx = mtm(Ji, mm(C - mm(M, mm(Ji, Jd)), Ji))
-    return forward_kinematics(q, p), mv(J, qd), D, Cx, mtv(Ji, g)
+    Cx = mtm(Ji, mm(C - mm(M, mm(Ji, Jd)), Ji), C_out)
+    x, xd = observe(s, p, x, xd)
+    return x, xd, mtm(Ji, mm(M, Ji), D_out), Cx, mtv(Ji, g, G_out)
 
 
 model = task_model
 
 
 @njit(cache=True)
-def regressor(s, v, a, p):
+def regressor(s, v, a, p, Y=None):
     """Task-space Y (3×12) with ``Y θ = D̂ a + Ĉ(s) v + Ĝ`` (= J⁻ᵀ Y_d(q, q̇, J⁻¹v, J⁻¹(a − J̇J⁻¹v)))."""
     q = s[:3]
     qd = s[3:6]
@@ -459,14 +476,16 @@ def regressor(s, v, a, p):
     Ji = _inv3(J)
     qv = mv(Ji, v)
     qa = mv(Ji, a - mv(Jd, qv))
-    return mtm(Ji, joint_regressor(q, qd, qv, qa, p))
+    return mtm(Ji, joint_regressor(q, qd, qv, qa, p), Y)
 
 
 @njit(cache=True)
-def actuate(s, F_cmd, p):
+def actuate(s, F_cmd, p, tau=None, F_eff=None):
     """Joint torques τ = Jᵀ F saturated at ±limit, and the force F_eff = J⁻ᵀ τ they make."""
     J = jacobian(s[:3], p)
-    tau = mtv(J, F_cmd)
+    tau = mtv(J, F_cmd, tau)
+    if F_eff is None:
+        F_eff = np.empty(3)
     lim = p[_P_TLIM]
     sat = False
     for i in range(3):
@@ -474,35 +493,70 @@ def actuate(s, F_cmd, p):
             sat = True
             tau[i] = min(max(tau[i], -lim), lim)
     if not sat:
-        return tau, F_cmd.copy()
-    return tau, mtv(_inv3(J), tau)
+        F_eff[:] = F_cmd
+        return tau, F_eff
+    return tau, mtv(_inv3(J), tau, F_eff)
 
 
 @njit(cache=True)
-def deriv(s, u, f_h, p):
-    """ṡ for s = [q, q̇]: q̈ = M⁻¹(τ + Jᵀ f_h − C q̇ − g) (M is block diagonal: 1 + 2×2)."""
-    q = s[:3]
-    qd = s[3:6]
-    J = jacobian(q, p)
-    zero = np.zeros(3)
-    h = _dyn(q, qd, qd, zero, p[_P_TH:_P_TH + N_THETA], p)      # C q̇ + g
-    M11, M22, M23, M33, _, _, _, _, _ = _mcg(q, qd, p[_P_TH:_P_TH + N_THETA], p)
-    r0 = u[0] + J[0, 0] * f_h[0] + J[2, 0] * f_h[2] - h[0]
-    r1 = u[1] + J[0, 1] * f_h[0] + J[1, 1] * f_h[1] + J[2, 1] * f_h[2] - h[1]
-    r2 = u[2] + J[0, 2] * f_h[0] + J[1, 2] * f_h[1] + J[2, 2] * f_h[2] - h[2]
+def deriv(s, u, f_h, p, out=None):
+    """ṡ for s = [q, q̇]: q̈ = M⁻¹(τ + Jᵀ f_h − C q̇ − g) (M is block diagonal: 1 + 2×2).
+
+    The expressions of :func:`_mcg`, :func:`_dyn` (with a = 0, v = q̇) and
+    :func:`jacobian_and_rate` (J only), each trigonometric term evaluated once, in scalars.
+    """
+    if out is None:
+        out = np.empty(6)
+    l2, l3 = p[_P_LEN_ + 1], p[_P_LEN_ + 2]
+    grav = p[_P_G]
+    I1 = p[_P_TH + 3]
+    h2, k2, I2 = p[_P_TH + 5], p[_P_TH + 6], p[_P_TH + 7]
+    m3, h3, k3, I3 = p[_P_TH + 8], p[_P_TH + 9], p[_P_TH + 10], p[_P_TH + 11]
+    q0, q1, q2, qd0, qd1, qd2 = s[0], s[1], s[2], s[3], s[4], s[5]
+    c1, s1 = np.cos(q0), np.sin(q0)
+    c2, s2 = np.cos(q1), np.sin(q1)
+    c3, s3 = np.cos(q2), np.sin(q2)
+    c23, s23 = np.cos(q1 + q2), np.sin(q1 + q2)
+    rho = l2 * c2 + l3 * c23
+    r2 = -l2 * s2 - l3 * s23
+    r3 = -l3 * s23
+    b = l2 * h3
+    kk = k2 + m3 * l2 * l2
+    M11 = I1 + I2 + I3 + kk * c2 * c2 + 2.0 * b * c2 * c23 + k3 * c23 * c23
+    M22 = I2 + I3 + kk + k3 + 2.0 * b * c3
+    M23 = I3 + k3 + b * c3
+    M33 = I3 + k3
+    f2 = -2.0 * kk * c2 * s2 - 2.0 * b * (s2 * c23 + c2 * s23) - 2.0 * k3 * c23 * s23
+    f3 = -2.0 * b * c2 * s23 - 2.0 * k3 * c23 * s23
+    bs3 = b * s3
+    g2 = grav * (h2 * c2 + m3 * l2 * c2 + h3 * c23)
+    g3 = grav * h3 * c23
+    # C q̇ + g
+    h0 = 0.5 * (f2 * qd1 + f3 * qd2) * qd0 + 0.5 * qd0 * (f2 * qd1 + f3 * qd2)
+    h1 = -0.5 * f2 * qd0 * qd0 - bs3 * qd2 * qd1 - bs3 * (qd1 + qd2) * qd2 + g2
+    h2_ = -0.5 * f3 * qd0 * qd0 + bs3 * qd1 * qd1 + g3
+    r0 = u[0] + (-rho * s1) * f_h[0] + (-rho * c1) * f_h[2] - h0
+    r1 = u[1] + (c1 * r2) * f_h[0] + rho * f_h[1] + (-s1 * r2) * f_h[2] - h1
+    r2_ = u[2] + (c1 * r3) * f_h[0] + (l3 * c23) * f_h[1] + (-s1 * r3) * f_h[2] - h2_
     det = M22 * M33 - M23 * M23
-    out = np.empty(6)
-    out[:3] = qd
+    out[0] = qd0
+    out[1] = qd1
+    out[2] = qd2
     out[3] = r0 / M11
-    out[4] = (M33 * r1 - M23 * r2) / det
-    out[5] = (M22 * r2 - M23 * r1) / det
+    out[4] = (M33 * r1 - M23 * r2_) / det
+    out[5] = (M22 * r2_ - M23 * r1) / det
     return out
 
 
 @njit(cache=True)
-def human_jacobian(s, p):
+def human_jacobian(s, p, J=None):
     """Identity: the patient acts at the end effector (an end-point plant)."""
-    return np.eye(3)
+    if J is None:
+        J = np.empty((3, 3))
+    J[:] = 0.0
+    for i in range(3):
+        J[i, i] = 1.0
+    return J
 
 
 measure = ideal_measure   # an ideal end-effector force sensor

@@ -23,12 +23,13 @@ _P = CIRCLE_PARAMS.index("CircleParams")    # offsets (ints, frozen by numba)
 
 
 @njit(cache=True)
-def circle_desired(t, p):
+def circle_desired(t, p, out=None):
     """``p`` as :data:`CIRCLE_PARAMS` (R, T_d, c_x, c_y) → [x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d]."""
     R, T, cx, cy = p[_P.radius], p[_P.period], p[_P.centre], p[_P.centre + 1]
     w = 2.0 * np.pi / T
     c, s = np.cos(w * t), np.sin(w * t)
-    out = np.empty(6)
+    if out is None:
+        out = np.empty(6)
     out[0] = cx + R * c
     out[1] = cy + R * s
     out[2] = -R * w * s

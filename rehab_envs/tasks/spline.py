@@ -67,7 +67,7 @@ def heuristic_velocities(points: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def spline_desired(t, p):
+def spline_desired(t, p, out=None):
     """``p`` as :data:`SPLINE_PARAMS` (m, n_seg, t_0..t_n, coeffs (n_seg, m, 4)) →
     [θ_d (m), θ̇_d (m), θ̈_d (m)]."""
     m = int(p[_S.m])
@@ -75,7 +75,9 @@ def spline_desired(t, p):
     o_t = _S.times + _SK.times * (n + 1)
     tk = p[o_t:o_t + n + 1]
     co = _S.coeffs + _SK.coeffs * (n + 1)
-    out = np.zeros(3 * m)
+    if out is None:
+        out = np.empty(3 * m)
+    out[:] = 0.0
     if t <= tk[0]:
         j, tau = 0, 0.0
         hold = True

@@ -41,7 +41,7 @@ _L_N, _L_NM = affine_size(LINE_PARAMS, "m")
 
 
 @njit(cache=True)
-def circle3d_desired(t, p):
+def circle3d_desired(t, p, out=None):
     """``p`` as :data:`CIRCLE3D_PARAMS` (T, r, c (3), a (3), b (3)) → [x_des (3), ẋ_des (3),
     ẍ_des (3)]."""
     T, r = p[_C.period], p[_C.radius]
@@ -57,7 +57,8 @@ def circle3d_desired(t, p):
     phd = 2.0 * np.pi * xid
     phdd = 2.0 * np.pi * xidd
     c, s = np.cos(ph), np.sin(ph)
-    out = np.empty(9)
+    if out is None:
+        out = np.empty(9)
     for i in range(3):
         ai, bi = p[_C.axis_a + i], p[_C.axis_b + i]
         rad = c * ai + s * bi
@@ -69,7 +70,7 @@ def circle3d_desired(t, p):
 
 
 @njit(cache=True)
-def quintic_line_desired(t, p):
+def quintic_line_desired(t, p, out=None):
     """``p`` as :data:`LINE_PARAMS` (duration, x0 (m), x1 (m)) → rest-to-rest quintic from x0
     to x1 (m = (len − 1)/2)."""
     m = (p.shape[0] - _L_N) // _L_NM
@@ -80,7 +81,8 @@ def quintic_line_desired(t, p):
     sh = 10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5
     shd = inside * (30 * tau ** 2 - 60 * tau ** 3 + 30 * tau ** 4) / Tf
     shdd = inside * (60 * tau - 180 * tau ** 2 + 120 * tau ** 3) / (Tf * Tf)
-    out = np.empty(3 * m)
+    if out is None:
+        out = np.empty(3 * m)
     for i in range(m):
         d = p[o_x1 + i] - p[o_x0 + i]
         out[i] = p[o_x0 + i] + d * sh
