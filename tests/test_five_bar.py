@@ -187,3 +187,37 @@ def test_log_layout_width_matches_components():
     assert lay.width == 1 + 10 * 2 + 2 + 2
     assert lay.slices()["F_eff"] == slice(17, 19)
     assert lay.slices()["G_model"] == slice(19, 21)
+
+
+def test_the_fast_deriv_is_the_matrix_form_to_rounding():
+    """``deriv`` (fewest operations) against ``deriv_reference`` (D̂, Ĉ, J_r as matrices)
+    at random states across the workspace, and the out-parameter form writes in place."""
+    plant = fb.FiveBar()
+    p = plant.param_array()
+    rng = np.random.default_rng(3)
+    n = 0
+    while n < 200:
+        x0 = np.array([rng.uniform(-0.15, 0.15), rng.uniform(0.3, 0.6)])
+        if not plant.contains(x0):
+            continue
+        n += 1
+        s = np.concatenate([x0, rng.normal(0.0, 0.5, 2)])
+        u, f = rng.normal(0.0, 2.0, 2), rng.normal(0.0, 10.0, 2)
+        ref = fb.deriv_reference(s, u, f, p)
+        out = np.full(4, np.nan)
+        assert fb.deriv(s, u, f, p, out) is out
+        np.testing.assert_allclose(out, ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
+
+
+def test_the_bare_rk4_prototype_has_the_plants_equations():
+    """benchmarks/bare_rk4.py's five-bar acceleration is ``deriv``'s with τ = J_rᵀ F, f_h = 0."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks import bare_rk4
+    p = fb.FiveBar().param_array()
+    s = np.array([0.02, 0.47, 0.3, -0.2])
+    F = np.array([4.0, -2.5])
+    tau = fb.robot_jacobian(s[:2], p).T @ F
+    a = bare_rk4._fb_accel(s[0], s[1], s[2], s[3], F[0], F[1], bare_rk4.five_bar_params(p))
+    np.testing.assert_allclose(a, fb.deriv(s, tau, np.zeros(2), p)[2:], rtol=1e-10)

@@ -258,3 +258,18 @@ def test_mujoco_trajectory_agreement(fh, tol):
         k4 = rrr.deriv(s + dt * k3, u, fh, P)
         s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     np.testing.assert_allclose(PLANT.mujoco_state(model, data), s, atol=tol)
+
+
+def test_the_bare_rk4_prototype_has_the_plants_equations():
+    """benchmarks/bare_rk4.py's RRR q̈ is ``deriv``'s (f_h = 0), and deriv writes in place."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks import bare_rk4
+    p = RRR().param_array()
+    s = np.array([0.3, -0.4, 0.9, 0.5, -0.2, 0.7])
+    tau = np.array([0.4, -1.2, 0.8])
+    out = np.full(6, np.nan)
+    assert rrr.deriv(s, tau, np.zeros(3), p, out) is out
+    q = bare_rk4._rrr_qdd(*s, *tau, bare_rk4.rrr_params(p))
+    np.testing.assert_allclose(q, out[3:], rtol=1e-12)
