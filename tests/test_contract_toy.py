@@ -26,46 +26,69 @@ DT_S = 0.001
 
 
 # ---- the toy plant -------------------------------------------------------------------------
+# The kernel ABI (rehab_envs.core.kernel): inputs, then the outputs as optional
+# out-parameters that the kernel fills and returns; omitted (a Python caller), it allocates.
 @njit(cache=True)
-def toy_observe(s, p):
-    return s[:1].copy(), s[1:2].copy()
+def toy_observe(s, p, x=None, xd=None):
+    if x is None:
+        x = np.empty(1)
+    if xd is None:
+        xd = np.empty(1)
+    x[0], xd[0] = s[0], s[1]
+    return x, xd
 
 
 @njit(cache=True)
-def toy_model(s, p):
-    D = np.empty((1, 1))
-    C = np.empty((1, 1))
-    G = np.empty(1)
+def toy_model(s, p, x=None, xd=None, D=None, C=None, G=None):
+    if D is None:
+        D = np.empty((1, 1))
+    if C is None:
+        C = np.empty((1, 1))
+    if G is None:
+        G = np.empty(1)
+    x, xd = toy_observe(s, p, x, xd)
     D[0, 0], C[0, 0], G[0] = p[0], p[1], p[2] * s[0]
-    return s[:1].copy(), s[1:2].copy(), D, C, G
+    return x, xd, D, C, G
 
 
 @njit(cache=True)
-def toy_regressor(s, v, a, p):
-    return np.zeros((1, 0))
+def toy_regressor(s, v, a, p, Y=None):
+    return np.empty((1, 0)) if Y is None else Y
 
 
 @njit(cache=True)
-def toy_actuate(s, F_cmd, p):
-    return F_cmd.copy(), F_cmd.copy()
+def toy_actuate(s, F_cmd, p, u=None, F_eff=None):
+    if u is None:
+        u = np.empty(1)
+    if F_eff is None:
+        F_eff = np.empty(1)
+    u[0] = F_eff[0] = F_cmd[0]
+    return u, F_eff
 
 
 @njit(cache=True)
-def toy_deriv(s, u, f_h, p):
-    out = np.empty(2)
+def toy_deriv(s, u, f_h, p, out=None):
+    if out is None:
+        out = np.empty(2)
     out[0] = s[1]
     out[1] = (u[0] + f_h[0] - p[1] * s[1] - p[2] * s[0]) / p[0]
     return out
 
 
 @njit(cache=True)
-def toy_measure(s, f_h, p, noise):
-    return f_h.copy()
+def toy_measure(s, f_h, p, noise, f_meas=None):
+    if f_meas is None:
+        f_meas = np.empty(1)
+    f_meas[0] = f_h[0]
+    return f_meas
 
 
 @njit(cache=True)
-def toy_human_jacobian(s, p):
-    return np.eye(1)
+def toy_human_jacobian(s, p, J=None):
+    if J is None:
+        J = np.empty((1, 1))
+    J[0, 0] = 1.0
+    return J
 
 
 class SpringMass(Plant):
@@ -127,12 +150,15 @@ class SpringMass(Plant):
 
 # ---- the toy controller and task --------------------------------------------------------------
 @njit(cache=True)
-def toy_pd_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
+def toy_pd_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt, F=None,
+                   diag=None):
     """``F = g (k_p e + k_d ė)``; diag = [rendered stiffness g k_p]."""
+    if F is None:
+        F = np.empty(1)
+    if diag is None:
+        diag = np.empty(1)
     g = assist[0]
-    F = np.empty(1)
     F[0] = g * (ctrl_p[0] * (des[0] - x[0]) + ctrl_p[1] * (des[1] - xd[0]))
-    diag = np.empty(1)
     diag[0] = g * ctrl_p[0]
     return F, diag
 
@@ -157,8 +183,22 @@ class ToyPD(Controller):
 
 
 @njit(cache=True)
-def toy_hold_desired(t, p):
+def toy_hold_desired(t, p, des=None):
+    if des is None:
+        des = np.empty(3)
+    des[:] = 0.0
+    return des
+
+
+@njit(cache=True)
+def toy_hold_desired_returning(t, p):
+    """The older returning form of a kernel: the loop runs it behind a generated wrapper."""
     return np.zeros(3)
+
+
+@njit(cache=True)
+def toy_deriv_two_args(s, u):
+    return s.copy()
 
 
 class Hold(Task):
@@ -327,3 +367,29 @@ def test_an_object_outside_the_contract_is_refused_clearly():
 
     with pytest.raises(TypeError, match="rehab_envs.core.components.Plant"):
         AssistEnv(plant=DuckPlant(), controller=ToyPD(), task=Hold(), patient="none")
+
+
+def test_a_kernel_of_the_returning_form_runs_behind_the_wrapper():
+    """A task kernel ``desired(t, p) -> des`` (no out-parameter) gives the same episode."""
+    class HoldReturning(Hold):
+        desired = staticmethod(toy_hold_desired_returning)
+
+    def run(task):
+        plant = SpringMass()
+        sim = Simulation(plant, ToyPD().bind(plant), make_patient("none"), task,
+                         dt_s=DT_S, action_period_s=0.1)
+        sim.reset(0)
+        return np.concatenate([sim.run(100, np.array([0.5])).x[:, 0] for _ in range(3)])
+
+    np.testing.assert_array_equal(run(HoldReturning()), run(Hold()))
+
+
+def test_a_kernel_of_another_signature_is_a_clear_error():
+    class WrongDeriv(SpringMass):
+        kernels = SpringMass.kernels._replace(deriv=toy_deriv_two_args)
+
+    with pytest.raises(ValueError, match=r"plant_deriv: kernel 'toy_deriv_two_args' takes 2 "
+                                         r"arguments; the kernel ABI wants \(s, u, f_h, plant_p, sdot=None\)"):
+        plant = WrongDeriv()
+        Simulation(plant, ToyPD().bind(plant), make_patient("none"), Hold(), dt_s=DT_S,
+                   action_period_s=0.1)
