@@ -180,16 +180,14 @@ def branch_geometry(x, y, p, i):
     dy = y - p[_P_BASE + 2 * i + 1]
     r2 = dx * dx + dy * dy
     r = np.sqrt(r2)
-    ir = 1.0 / r                  # reciprocals: 3 divisions instead of 7 (1 ulp rounding)
-    a = (la * la - lb * lb + r2) * (0.5 * ir)
+    a = (la * la - lb * lb + r2) / (2.0 * r)
     h2 = la * la - a * a
     h = np.sqrt(h2) if h2 >= 0.0 else np.nan
     # φ > 0 puts the elbow clockwise of the base→X line, i.e. on the −perp(d) side
     side = -p[_P_SIGN + i]
-    ex = (a * dx - side * h * dy) * ir
-    ey = (a * dy + side * h * dx) * ir
-    ila, ilb = 1.0 / la, 1.0 / lb
-    return ex * ila, ey * ila, (dx - ex) * ilb, (dy - ey) * ilb
+    ex = (a * dx - side * h * dy) / r
+    ey = (a * dy + side * h * dx) / r
+    return ex / la, ey / la, (dx - ex) / lb, (dy - ey) / lb
 
 
 # 2x2 matrices in the hot path are tuples (a00, a01, a10, a11): stack values, no allocation.
@@ -385,6 +383,8 @@ def deriv(s, u, f_h, p, out=None):
     branch's geometry once (the robot Jacobian reuses branches 1 and 2), Ĉ Ẋ as
     Σ J_i^{-T}(C_i q̇_i − D_i J_i^{-1} J̇_i q̇_i) (vectors, no matrix products),
     J_r^{-T} τ = Bᵀ A⁻¹ τ (A diagonal), 2×2 inverses by one reciprocal of the determinant.
+    Only the analytic backend integrates it; :func:`model` (which the controller sees on
+    both backends) keeps its operations, so MuJoCo-backend trajectories are unchanged.
     """
     if out is None:
         out = np.empty(4)
