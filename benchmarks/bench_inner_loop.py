@@ -4,7 +4,11 @@
 
 Prints, per environment id:
 - raw ``mujoco.mj_step`` of the plant's MJCF (RK4 as the backend uses it, and Euler);
-- the compiled loop alone (``loop.run`` over one action period, no Python in between);
+- the bare-arithmetic limit: RK4 of the plant's equations with a PD law in scalars
+  (``benchmarks/bare_rk4.py``; the five-bar and the RRR have one);
+- the compiled loop alone (``loop.run`` over one action period, no Python in between), and
+  its ratios to the bare limit and to raw RK4 ``mj_step`` (the speed issue's targets:
+  ≤ 5× bare on the five-bar, ≤ 0.5× RK4 ``mj_step`` everywhere);
 - a single ``gym.make`` env used interactively, analytic and mujoco backends;
 - the envs as ``train.py`` runs them (``VecNormalize`` over 4 envs: the ``DummyVecEnv`` of
   Monitor-wrapped single envs, and the native vector env behind ``NativeVecEnv``);
@@ -27,6 +31,11 @@ import numpy as np
 
 import rehab_envs  # noqa: F401  (registers the ids)
 from rehab_envs import registry
+
+try:                                 # run as a script (benchmarks/ on sys.path) or a module
+    import bare_rk4
+except ImportError:                  # pragma: no cover
+    from benchmarks import bare_rk4
 
 
 def timed(fn, seconds: float) -> tuple[float, int]:
@@ -150,14 +159,19 @@ def main(argv=None):
                     help=f"env ids without namespace (default: all of {list(registry.ENVS)})")
     ap.add_argument("--ppo-steps", type=int, default=20480,
                     help="PPO env steps timed per env and VecEnv kind (0: skip PPO)")
+    ap.add_argument("--loop-only", action="store_true",
+                    help="only the loop columns (mj_step, bare, loop and their ratios)")
     args = ap.parse_args(argv)
     ids = args.env or list(registry.ENVS)
     us = 1e6
-    head = ["env", "mj_step Euler / RK4 µs", "compiled loop µs", "loop / Euler",
+    head = ["env", "mj_step Euler / RK4 µs", "bare RK4 + PD µs", "compiled loop µs",
+            "loop / bare", "loop / RK4", "loop / Euler",
             "single analytic µs", "single mujoco µs", "mujoco / RK4",
             "train.py dummy(4) steps/s", "train.py native(4) steps/s",
             *(f"vector N={n} steps/s" for n in VECTOR_N), "N=16 / dummy(4)",
             "PPO dummy steps/s", "PPO native steps/s"]
+    if args.loop_only:
+        head = head[:7]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for short in ids:
@@ -166,7 +180,15 @@ def main(argv=None):
         probe.reset(seed=0)
         n = probe.n_substeps
         mj = bench_mj_step(probe, args.seconds)
+        bare = bare_rk4.bare_us(probe.plant.name)
         loop = bench_loop_only(env_id, args.seconds)
+        loop_cols = [short, f"{mj['euler'] * us:.2f} / {mj['rk4'] * us:.2f}",
+                     "—" if bare is None else f"{bare:.3f}", f"{loop * us:.2f}",
+                     "—" if bare is None else f"{loop * us / bare:.2f}x",
+                     f"{loop / mj['rk4']:.2f}x", f"{loop / mj['euler']:.2f}x"]
+        if args.loop_only:
+            print("| " + " | ".join(loop_cols) + " |", flush=True)
+            continue
         ana, _ = bench_single(env_id, "analytic", args.seconds)
         muj, _ = bench_single(env_id, "mujoco", args.seconds)
         dummy = bench_vec(env_id, args.seconds)
@@ -174,8 +196,7 @@ def main(argv=None):
         vec = [bench_vector_env(env_id, args.seconds, k) for k in VECTOR_N]
         ppo = (["", ""] if args.ppo_steps <= 0 else
                [f"{bench_ppo(short, args.ppo_steps, v):.0f}" for v in ("dummy", "native")])
-        row = [short, f"{mj['euler'] * us:.2f} / {mj['rk4'] * us:.2f}", f"{loop * us:.2f}",
-               f"{loop / mj['euler']:.2f}x", f"{ana / n * us:.2f}", f"{muj / n * us:.2f}",
+        row = [*loop_cols, f"{ana / n * us:.2f}", f"{muj / n * us:.2f}",
                f"{muj / n / mj['rk4']:.2f}x", f"{1 / dummy:.0f}", f"{1 / native:.0f}",
                *(f"{1 / v:.0f}" for v in vec), f"{dummy / vec[2]:.2f}x", *ppo]
         print("| " + " | ".join(row) + " |", flush=True)

@@ -8,8 +8,10 @@ controller's ``reference`` and ``control``, the patient's ``force``) is called `
 times from a numba loop that receives it as an argument (so Python's call overhead is not
 in the number), on the env's state after one second of an episode. The loop's own cost is
 the full ``run`` per step minus the sum of its parts (4 ``deriv`` calls per RK4 step): the
-log writes, RK4 vector arithmetic and finiteness check. Numbers are ns per call; the
-machine is shared, so read them as a profile, not as a timing.
+log writes, RK4 vector arithmetic and finiteness check. Kernels are called in the loop's
+form, outputs as out-parameters (kernel ABI); a kernel still in the returning form is
+shown as "ret." and its cost lands in the loop's remainder row. Numbers are ns per call;
+the machine is shared, so read them as a profile, not as a timing.
 """
 from __future__ import annotations
 
@@ -22,79 +24,98 @@ from numba import njit
 
 import rehab_envs  # noqa: F401
 from rehab_envs import registry
-from rehab_envs.core.kernel import no_reference, no_regressor
+from rehab_envs.core.kernel import kernel_abi, no_reference, no_regressor
 
+
+# Each timer calls the kernel with its outputs as out-parameters (the loop's form: nothing
+# allocated by a kernel in the new ABI; a kernel in the returning form runs behind the
+# loop's generated wrapper, which these timers do not include).
 
 @njit
-def _t_desired(fn, n, t, p):
+def _t_desired(fn, n, t, p, des):
     acc = 0.0
     for i in range(n):
-        acc += fn(t + 1e-9 * i, p)[0]
+        acc += fn(t + 1e-9 * i, p, des)[0]
     return acc
 
 
 @njit
-def _t_sp(fn, n, s, p):                       # observe, human_jacobian, model
+def _t_observe(fn, n, s, p, x, xd):
     acc = 0.0
     for i in range(n):
-        r = fn(s, p)
-        acc += r[0][0]
+        acc += fn(s, p, x, xd)[0][0]
     return acc
 
 
 @njit
-def _t_measure(fn, n, s, f, p, noise):
+def _t_jacobian(fn, n, s, p, J):
     acc = 0.0
     for i in range(n):
-        acc += fn(s, f, p, noise)[0]
+        acc += fn(s, p, J)[0, 0]
     return acc
 
 
 @njit
-def _t_regressor(fn, n, s, v, a, p):
+def _t_model(fn, n, s, p, x, xd, D, C, G):
     acc = 0.0
     for i in range(n):
-        acc += fn(s, v, a, p).sum()
+        acc += fn(s, p, x, xd, D, C, G)[2][0, 0]
     return acc
 
 
 @njit
-def _t_actuate(fn, n, s, F, p):
+def _t_measure(fn, n, s, f, p, noise, out):
     acc = 0.0
     for i in range(n):
-        acc += fn(s, F, p)[0][0]
+        acc += fn(s, f, p, noise, out)[0]
     return acc
 
 
 @njit
-def _t_deriv(fn, n, s, u, f, p):
+def _t_regressor(fn, n, s, v, a, p, Y):
     acc = 0.0
     for i in range(n):
-        acc += fn(s, u, f, p)[0]
+        acc += fn(s, v, a, p, Y).sum()
     return acc
 
 
 @njit
-def _t_reference(fn, n, t, x, xd, des, fm, assist, cp, mem, dt):
+def _t_actuate(fn, n, s, F, p, u, F_eff):
     acc = 0.0
     for i in range(n):
-        acc += fn(t, x, xd, des, fm, assist, cp, mem, dt)[0][0]
+        acc += fn(s, F, p, u, F_eff)[0][0]
     return acc
 
 
 @njit
-def _t_control(fn, n, t, x, xd, D, C, G, Y, des, fm, assist, cp, mem, dt):
+def _t_deriv(fn, n, s, u, f, p, out):
     acc = 0.0
     for i in range(n):
-        acc += fn(t, x, xd, D, C, G, Y, des, fm, assist, cp, mem, dt)[0][0]
+        acc += fn(s, u, f, p, out)[0]
     return acc
 
 
 @njit
-def _t_force(fn, n, t, x, xd, des, F, J, pp, mem, noise, dt):
+def _t_reference(fn, n, t, x, xd, des, fm, assist, cp, mem, dt, v, a):
     acc = 0.0
     for i in range(n):
-        acc += fn(t, x, xd, des, F, J, pp, mem, noise, dt)[0][0]
+        acc += fn(t, x, xd, des, fm, assist, cp, mem, dt, v, a)[0][0]
+    return acc
+
+
+@njit
+def _t_control(fn, n, t, x, xd, D, C, G, Y, des, fm, assist, cp, mem, dt, F, diag):
+    acc = 0.0
+    for i in range(n):
+        acc += fn(t, x, xd, D, C, G, Y, des, fm, assist, cp, mem, dt, F, diag)[0][0]
+    return acc
+
+
+@njit
+def _t_force(fn, n, t, x, xd, des, F, J, pp, mem, noise, dt, f_h, diag):
+    acc = 0.0
+    for i in range(n):
+        acc += fn(t, x, xd, des, F, J, pp, mem, noise, dt, f_h, diag)[0][0]
     return acc
 
 
@@ -135,22 +156,40 @@ def profile(short: str, calls: int) -> dict[str, float]:
     Y = reg(s, v, a, mp)
     F, _ = c.control(t, xm, xdm, D, C, G, Y, des, fm, assist, cp, cmem.copy(), dt)
     u, _ = k.actuate(s, F, pp)
-    out = {
-        "task desired": _per_call(_t_desired, calls, env.task.desired, t, tp),
-        "plant observe": _per_call(_t_sp, calls, k.observe, s, pp),
-        "plant human_jacobian": _per_call(_t_sp, calls, k.human_jacobian, s, pp),
-        "patient force": _per_call(_t_force, calls, env.patient.force, t, x, xd, des, F, J,
-                                   pat_p, pmem, noise_p, dt),
-        "plant measure": _per_call(_t_measure, calls, k.measure, s, f_h, pp, noise_s),
-        "plant model": _per_call(_t_sp, calls, k.model, s, mp),
-        "controller reference": _per_call(_t_reference, calls, ref, t, xm, xdm, des, fm,
-                                          assist, cp, cmem.copy(), dt),
-        "plant regressor": _per_call(_t_regressor, calls, reg, s, v, a, mp),
-        "controller control": _per_call(_t_control, calls, c.control, t, xm, xdm, D, C, G, Y,
-                                        des, fm, assist, cp, cmem.copy(), dt),
-        "plant actuate": _per_call(_t_actuate, calls, k.actuate, s, F, pp),
-        "plant deriv (x4 per step)": 4 * _per_call(_t_deriv, calls, k.deriv, s, u, f_h, pp),
-    }
+    # the outputs, allocated once by a call in the allocating form
+    des_o = des.copy()
+    x_o, xd_o = x.copy(), xd.copy()
+    J_o = J.copy()
+    fm_o = fm.copy()
+    xm_o, xdm_o, D_o, C_o, G_o = xm.copy(), xdm.copy(), D.copy(), C.copy(), G.copy()
+    v_o, a_o, Y_o = v.copy(), a.copy(), Y.copy()
+    F_o, cd_o = F.copy(), np.zeros(len(c.diag_names))
+    u_o, Fe_o = u.copy(), F.copy()
+    fh_o, pd_o = f_h.copy(), np.zeros(len(env.patient.diag_names))
+    sd_o = np.zeros_like(s)
+    rows = (
+        ("task desired", "task_desired", _t_desired, env.task.desired, (t, tp, des_o)),
+        ("plant observe", "plant_observe", _t_observe, k.observe, (s, pp, x_o, xd_o)),
+        ("plant human_jacobian", "plant_human_jacobian", _t_jacobian, k.human_jacobian,
+         (s, pp, J_o)),
+        ("patient force", "patient_force", _t_force, env.patient.force,
+         (t, x, xd, des, F, J, pat_p, pmem, noise_p, dt, fh_o, pd_o)),
+        ("plant measure", "plant_measure", _t_measure, k.measure, (s, f_h, pp, noise_s, fm_o)),
+        ("plant model", "plant_model", _t_model, k.model, (s, mp, xm_o, xdm_o, D_o, C_o, G_o)),
+        ("controller reference", "ctrl_reference", _t_reference, ref,
+         (t, xm, xdm, des, fm, assist, cp, cmem.copy(), dt, v_o, a_o)),
+        ("plant regressor", "plant_regressor", _t_regressor, reg, (s, v, a, mp, Y_o)),
+        ("controller control", "ctrl_control", _t_control, c.control,
+         (t, xm, xdm, D, C, G, Y, des, fm, assist, cp, cmem.copy(), dt, F_o, cd_o)),
+        ("plant actuate", "plant_actuate", _t_actuate, k.actuate, (s, F, pp, u_o, Fe_o)),
+    )
+    out = {}
+    for label, slot, timer, fn, args in rows:
+        out[label] = (
+            _per_call(timer, calls, fn, *args) if kernel_abi(fn, slot) else np.nan)
+    out["plant deriv (x4 per step)"] = (4 * _per_call(_t_deriv, calls, k.deriv, s, u, f_h, pp,
+                                                      sd_o)
+                                        if kernel_abi(k.deriv, "plant_deriv") else np.nan)
     n = env.n_substeps
     noise = np.zeros((n, sim.n_noise))
     log = np.zeros((n, sim.layout.width))
@@ -166,7 +205,7 @@ def profile(short: str, calls: int) -> dict[str, float]:
             run()
         best = min(best, (time.perf_counter() - t0) / (max(1, calls // (20 * n)) * n))
     total = best * 1e9
-    out["loop glue (log, RK4 sums, checks)"] = total - sum(out.values())
+    out["loop glue and returning-form kernels (the rest)"] = total - np.nansum(list(out.values()))
     out["TOTAL per 1 kHz step"] = total
     return out
 
@@ -182,7 +221,10 @@ def main(argv=None):
     print("| ns per call | " + " | ".join(ids) + " |")
     print("|---|" + "---|" * len(ids))
     for name in names:
-        print(f"| {name} | " + " | ".join(f"{rows[s][name]:.0f}" for s in ids) + " |")
+        print(f"| {name} | " + " | ".join("ret." if np.isnan(rows[s][name]) else
+                                            f"{rows[s][name]:.0f}" for s in ids) + " |")
+    print("\nret.: a kernel still in the returning form; its cost (and its wrapper's copies) "
+          "is in the last-but-one row.")
 
 
 if __name__ == "__main__":
