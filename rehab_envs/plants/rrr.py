@@ -425,6 +425,91 @@ def joint_regressor(q, qd, qr_d, qr_dd, p):
     return Y
 
 
+# ---- 3×3 matrices as row-major 9-tuples: the task-space model without temporaries ------
+
+@njit(cache=True)
+def _mm3(A, B):
+    """A @ B of 3×3 row-major 9-tuples (the sums of core.linalg.mm, in its order)."""
+    return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6],
+            A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
+            A[0] * B[2] + A[1] * B[5] + A[2] * B[8],
+            A[3] * B[0] + A[4] * B[3] + A[5] * B[6],
+            A[3] * B[1] + A[4] * B[4] + A[5] * B[7],
+            A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
+            A[6] * B[0] + A[7] * B[3] + A[8] * B[6],
+            A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
+            A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
+
+
+@njit(cache=True)
+def _mtm3(A, B):
+    """Aᵀ @ B of 3×3 row-major 9-tuples (core.linalg.mtm's sums, in its order)."""
+    return (A[0] * B[0] + A[3] * B[3] + A[6] * B[6],
+            A[0] * B[1] + A[3] * B[4] + A[6] * B[7],
+            A[0] * B[2] + A[3] * B[5] + A[6] * B[8],
+            A[1] * B[0] + A[4] * B[3] + A[7] * B[6],
+            A[1] * B[1] + A[4] * B[4] + A[7] * B[7],
+            A[1] * B[2] + A[4] * B[5] + A[7] * B[8],
+            A[2] * B[0] + A[5] * B[3] + A[8] * B[6],
+            A[2] * B[1] + A[5] * B[4] + A[8] * B[7],
+            A[2] * B[2] + A[5] * B[5] + A[8] * B[8])
+
+
+@njit(cache=True)
+def _sub3(A, B):
+    return (A[0] - B[0], A[1] - B[1], A[2] - B[2], A[3] - B[3], A[4] - B[4], A[5] - B[5],
+            A[6] - B[6], A[7] - B[7], A[8] - B[8])
+
+
+@njit(cache=True)
+def _inv3t(A):
+    """:func:`_inv3` of a 9-tuple (cofactors over the determinant, the same operations)."""
+    o00 = A[4] * A[8] - A[5] * A[7]
+    o01 = A[2] * A[7] - A[1] * A[8]
+    o02 = A[1] * A[5] - A[2] * A[4]
+    o10 = A[5] * A[6] - A[3] * A[8]
+    o11 = A[0] * A[8] - A[2] * A[6]
+    o12 = A[2] * A[3] - A[0] * A[5]
+    o20 = A[3] * A[7] - A[4] * A[6]
+    o21 = A[1] * A[6] - A[0] * A[7]
+    o22 = A[0] * A[4] - A[1] * A[3]
+    det = A[0] * o00 + A[1] * o10 + A[2] * o20
+    return (o00 / det, o01 / det, o02 / det, o10 / det, o11 / det, o12 / det,
+            o20 / det, o21 / det, o22 / det)
+
+
+@njit(cache=True)
+def _put3(A, out):
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[3 * i + j]
+    return out
+
+
+@njit(cache=True)
+def _jac_rate_t(s, p):
+    """(J, J̇) of :func:`jacobian_and_rate` as 9-tuples (the same expressions)."""
+    l2, l3 = p[_P_LEN_ + 1], p[_P_LEN_ + 2]
+    qd0, qd1, qd2 = s[3], s[4], s[5]
+    c1, s1 = np.cos(s[0]), np.sin(s[0])
+    c2, s2 = np.cos(s[1]), np.sin(s[1])
+    c23, s23 = np.cos(s[1] + s[2]), np.sin(s[1] + s[2])
+    w23 = qd1 + qd2
+    rho = l2 * c2 + l3 * c23
+    r2 = -l2 * s2 - l3 * s23
+    r3 = -l3 * s23
+    y3 = l3 * c23
+    rhod = r2 * qd1 + r3 * qd2
+    r2d = -l2 * c2 * qd1 - l3 * c23 * w23
+    r3d = -l3 * c23 * w23
+    y3d = -l3 * s23 * w23
+    J = (-rho * s1, c1 * r2, c1 * r3, 0.0, rho, y3, -rho * c1, -s1 * r2, -s1 * r3)
+    Jd = (-rhod * s1 - rho * c1 * qd0, -s1 * qd0 * r2 + c1 * r2d, -s1 * qd0 * r3 + c1 * r3d,
+          0.0, rhod, y3d,
+          -rhod * c1 + rho * s1 * qd0, -c1 * qd0 * r2 - s1 * r2d, -c1 * qd0 * r3 - s1 * r3d)
+    return J, Jd
+
+
 # ---- the kernel ABI ---------------------------------------------------------------------
 
 @njit(cache=True)
@@ -453,15 +538,31 @@ def observe(s, p, x=None, xd=None):
 
 @njit(cache=True)
 def task_model(s, p, x=None, xd=None, D_out=None, C_out=None, G_out=None):
-    """(x, ẋ, D̂, Ĉ, Ĝ): D̂ = J⁻ᵀMJ⁻¹, Ĉ = J⁻ᵀ(C − M J⁻¹ J̇)J⁻¹, Ĝ = J⁻ᵀ g."""
-    q = s[:3]
-    qd = s[3:6]
-    M, C, g = joint_dynamics(q, qd, p)
-    J, Jd = jacobian_and_rate(q, qd, p)
-    Ji = _inv3(J)
-    Cx = mtm(Ji, mm(C - mm(M, mm(Ji, Jd)), Ji), C_out)
+    """(x, ẋ, D̂, Ĉ, Ĝ): D̂ = J⁻ᵀMJ⁻¹, Ĉ = J⁻ᵀ(C − M J⁻¹ J̇)J⁻¹, Ĝ = J⁻ᵀ g.
+
+    The products of :func:`joint_dynamics`' M, C, g and J⁻¹ in 9-tuples (no temporaries),
+    the same sums in the same order as the array form.
+    """
+    if D_out is None:
+        D_out = np.empty((3, 3))
+    if C_out is None:
+        C_out = np.empty((3, 3))
+    if G_out is None:
+        G_out = np.empty(3)
+    qd0, qd1, qd2 = s[3], s[4], s[5]
+    M11, M22, M23, M33, f2, f3, bs3, g2, g3 = _mcg(s[:3], s[3:6], p[_P_TH:_P_TH + N_THETA], p)
+    M = (M11, 0.0, 0.0, 0.0, M22, M23, 0.0, M23, M33)
+    C = (0.5 * (f2 * qd1 + f3 * qd2), 0.5 * f2 * qd0, 0.5 * f3 * qd0,
+         -0.5 * f2 * qd0, -bs3 * qd2, -bs3 * (qd1 + qd2),
+         -0.5 * f3 * qd0, bs3 * qd1, 0.0)
+    J, Jd = _jac_rate_t(s, p)
+    Ji = _inv3t(J)
+    _put3(_mtm3(Ji, _mm3(M, Ji)), D_out)
+    _put3(_mtm3(Ji, _mm3(_sub3(C, _mm3(M, _mm3(Ji, Jd))), Ji)), C_out)
+    for i in range(3):      # Ĝ = J⁻ᵀ g with g = (0, g2, g3)
+        G_out[i] = Ji[i] * 0.0 + Ji[3 + i] * g2 + Ji[6 + i] * g3
     x, xd = observe(s, p, x, xd)
-    return x, xd, mtm(Ji, mm(M, Ji), D_out), Cx, mtv(Ji, g, G_out)
+    return x, xd, D_out, C_out, G_out
 
 
 model = task_model
