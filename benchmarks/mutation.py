@@ -110,8 +110,8 @@ TARGETS = (
            ("tests/test_mutants_patients.py", "tests/test_patients_kernel.py"), max_mutants=4),
     Target("rehab_envs/patients/fatigue.py", ("three_cc_r_1d",),
            ("tests/test_mutants_patients.py", "tests/test_patients_kernel.py"), max_mutants=4),
-    Target("rehab_envs/plants/rrr.py", ("_mcg",), ("tests/test_mutants_plants.py", "tests/test_rrr.py"),
-           max_mutants=5),
+    Target("rehab_envs/plants/rrr.py", ("_mcg", "_mcg_cs"),
+           ("tests/test_mutants_plants.py", "tests/test_rrr.py"), max_mutants=5),
     Target("rehab_envs/plants/five_bar.py", ("branch_dynamics", "_task_dynamics"),
            ("tests/test_mutants_plants.py", "tests/test_five_bar.py"), max_mutants=5),
     # Peng et al.: branch Jacobians J_i, J̇_i and the robot's task-space Jacobian

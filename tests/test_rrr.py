@@ -273,3 +273,18 @@ def test_the_bare_rk4_prototype_has_the_plants_equations():
     assert rrr.deriv(s, tau, np.zeros(3), p, out) is out
     q = bare_rk4._rrr_qdd(*s, *tau, bare_rk4.rrr_params(p))
     np.testing.assert_allclose(q, out[3:], rtol=1e-12)
+
+
+def test_the_scalar_deriv_is_the_joint_space_model():
+    """``deriv``'s q̈ (scalars) is M⁻¹(τ + Jᵀ f_h − C q̇ − g) of ``joint_dynamics`` (arrays)."""
+    p = RRR().param_array()
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        s = np.concatenate([rng.uniform(-1.2, 1.2, 3), rng.normal(0.0, 1.0, 3)])
+        tau, f = rng.normal(0.0, 2.0, 3), rng.normal(0.0, 5.0, 3)
+        M, C, g = rrr.joint_dynamics(s[:3], s[3:], p)
+        J = rrr.jacobian(s[:3], p)
+        qdd = np.linalg.solve(M, tau + J.T @ f - C @ s[3:] - g)
+        out = rrr.deriv(s, tau, f, p)
+        np.testing.assert_array_equal(out[:3], s[3:])
+        np.testing.assert_allclose(out[3:], qdd, rtol=1e-9, atol=1e-12 * np.abs(qdd).max())

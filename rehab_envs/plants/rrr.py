@@ -349,14 +349,18 @@ def _inv3(A):
 @njit(cache=True)
 def _mcg(q, qd, th, p):
     """Scalars of M, C (Christoffel) and g for parameters ``th`` (12 values)."""
+    return _mcg_cs(np.cos(q[1]), np.sin(q[1]), np.cos(q[2]), np.sin(q[2]),
+                   np.cos(q[1] + q[2]), np.sin(q[1] + q[2]), th, p)
+
+
+@njit(cache=True)
+def _mcg_cs(c2, s2, c3, s3, c23, s23, th, p):
+    """:func:`_mcg` from the cosines and sines of q2, q3 and q2 + q3."""
     l2 = p[_P_LEN_ + 1]
     grav = p[_P_G]
     I1 = th[3]
     h2, k2, I2 = th[5], th[6], th[7]
     m3, h3, k3, I3 = th[8], th[9], th[10], th[11]
-    c2, s2 = np.cos(q[1]), np.sin(q[1])
-    c3, s3 = np.cos(q[2]), np.sin(q[2])
-    c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])
     b = l2 * h3
     kk = k2 + m3 * l2 * l2
     M11 = I1 + I2 + I3 + kk * c2 * c2 + 2.0 * b * c2 * c23 + k3 * c23 * c23
@@ -603,16 +607,12 @@ def actuate(s, F_cmd, p, tau=None, F_eff=None):
 def deriv(s, u, f_h, p, out=None):
     """ṡ for s = [q, q̇]: q̈ = M⁻¹(τ + Jᵀ f_h − C q̇ − g) (M is block diagonal: 1 + 2×2).
 
-    The expressions of :func:`_mcg`, :func:`_dyn` (with a = 0, v = q̇) and
-    :func:`jacobian_and_rate` (J only), each trigonometric term evaluated once, in scalars.
+    :func:`_mcg` and the C q̇ + g of :func:`_dyn` (a = 0, v = q̇) and J of
+    :func:`jacobian_and_rate`, each trigonometric term evaluated once, in scalars.
     """
     if out is None:
         out = np.empty(6)
     l2, l3 = p[_P_LEN_ + 1], p[_P_LEN_ + 2]
-    grav = p[_P_G]
-    I1 = p[_P_TH + 3]
-    h2, k2, I2 = p[_P_TH + 5], p[_P_TH + 6], p[_P_TH + 7]
-    m3, h3, k3, I3 = p[_P_TH + 8], p[_P_TH + 9], p[_P_TH + 10], p[_P_TH + 11]
     q0, q1, q2, qd0, qd1, qd2 = s[0], s[1], s[2], s[3], s[4], s[5]
     c1, s1 = np.cos(q0), np.sin(q0)
     c2, s2 = np.cos(q1), np.sin(q1)
@@ -621,17 +621,8 @@ def deriv(s, u, f_h, p, out=None):
     rho = l2 * c2 + l3 * c23
     r2 = -l2 * s2 - l3 * s23
     r3 = -l3 * s23
-    b = l2 * h3
-    kk = k2 + m3 * l2 * l2
-    M11 = I1 + I2 + I3 + kk * c2 * c2 + 2.0 * b * c2 * c23 + k3 * c23 * c23
-    M22 = I2 + I3 + kk + k3 + 2.0 * b * c3
-    M23 = I3 + k3 + b * c3
-    M33 = I3 + k3
-    f2 = -2.0 * kk * c2 * s2 - 2.0 * b * (s2 * c23 + c2 * s23) - 2.0 * k3 * c23 * s23
-    f3 = -2.0 * b * c2 * s23 - 2.0 * k3 * c23 * s23
-    bs3 = b * s3
-    g2 = grav * (h2 * c2 + m3 * l2 * c2 + h3 * c23)
-    g3 = grav * h3 * c23
+    M11, M22, M23, M33, f2, f3, bs3, g2, g3 = _mcg_cs(c2, s2, c3, s3, c23, s23,
+                                                      p[_P_TH:_P_TH + N_THETA], p)
     # C q̇ + g
     h0 = 0.5 * (f2 * qd1 + f3 * qd2) * qd0 + 0.5 * qd0 * (f2 * qd1 + f3 * qd2)
     h1 = -0.5 * f2 * qd0 * qd0 - bs3 * qd2 * qd1 - bs3 * (qd1 + qd2) * qd2 + g2
