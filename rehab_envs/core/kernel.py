@@ -8,7 +8,14 @@ are ordinary callables from Python, which is how the tests exercise them one by 
 (``NUMBA_DISABLE_JIT=1`` turns them into plain Python). Runners do not call the loop
 themselves: :class:`rehab_envs.core.simulation.Simulation` owns it.
 
-Conventions (m = interaction dimension, n_s = plant state size, n_u = actuator count):
+Conventions (m = interaction dimension, n_s = plant state size, n_u = actuator count).
+Every kernel takes its outputs as trailing **optional out-parameters** (named after the
+outputs below, e.g. ``deriv(s, u, f_h, p, sdot=None)``), writes every element of them and
+returns them; omitted, it allocates them (Python callers, tests). The generated loop lets
+the kernels allocate on the first step of each ``run`` and passes those work arrays back on
+every later step, so a step allocates nothing. A kernel in the older returning form
+(inputs only) runs behind a generated wrapper that copies into the work arrays
+(:func:`kernel_abi`); :data:`KERNEL_ABI` lists every slot's inputs and outputs.
 
 Task
     ``desired(t, task_p) -> des`` with ``des = [x_d (m), xdot_d (m), xddot_d (m)]``.
@@ -49,7 +56,8 @@ Patient (``mem`` likewise)
 
 One step (zero-order hold over ``dt``): desired -> patient force -> measured force ->
 model (+ regressor) -> controller -> actuator limits -> RK4 of the plant with ``u`` and
-``f_h`` held. Each step writes one row of the log (see :class:`LogLayout`).
+``f_h`` held. Each step writes one row of the log (see :class:`LogLayout`), element by
+element from the work arrays.
 
 Why the loop is generated: numba cannot disk-cache a function that receives another
 kernel as an argument (it becomes a "dynamic global"), and compiling the composed loop
@@ -134,8 +142,11 @@ _ABI = {slot: (tuple(i.split(", ")), tuple(o.split(", "))) for slot, i, o in KER
 
 # One control step, as (outputs, kernel call) in the loop's order. The loop runs it in two
 # forms generated from this one list: `_first_step`, where the kernels allocate their
-# outputs (run's first step, which so sizes the work arrays, and `control_step`), and
-# `_step`, which passes the work arrays `w` as out-parameters and allocates nothing.
+# outputs (run's first step, which so sizes the work arrays, and `control_step`), and the
+# statements of `step_into_source`, written into run's loop body, which pass the work
+# arrays as out-parameters and allocate nothing. (A `_step(..., w)` function taking the 19
+# work arrays as a tuple cost ~1.1 µs per step in packing and reference counts: measured
+# on FiveBarCT, 3.0 µs against 1.9 µs for its kernels.)
 _STEP_CALLS = (
     ("des", "task_desired(t, task_p"),
     ("x, xd", "plant_observe(s, plant_p"),
@@ -159,23 +170,35 @@ _STEP_ARGS = ("t, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, 
               "noise_row, n_pat_noise, F_prev, dt, log_row")
 
 
-def _step_source() -> str:
-    ind = "\n    "
-    log = ind + "log_row[0] = t" + ind + "o = 1" + "".join(
+def _log_source(ind: str) -> str:
+    return (ind + "log_row[0] = t" + ind + "o = 1" + "".join(
         f"{ind}for j in range({b}.shape[0]):{ind}    log_row[o + j] = {b}[j]{ind}o += {b}.shape[0]"
-        for b in _LOG_BLOCKS)
+        for b in _LOG_BLOCKS))
+
+
+def step_into_source(indent: int, f_prev: str = "F_prev") -> str:
+    """The control step with the work arrays as out-parameters, as statements at ``indent``
+    spaces (no function around them: a loop writes them into its body, so the work arrays
+    are its locals and nothing is packed or unpacked per step). It reads ``t``, ``s``,
+    ``noise_row``, ``log_row``, the parameter arrays, the memories and ``f_prev`` (the
+    previous step's F_eff)."""
+    ind = "\n" + " " * indent
+    calls = [f"{call}, {outs})" for outs, call in _STEP_CALLS]
+    calls = [c.replace("F_prev", f_prev) for c in calls]
+    return ind + ind.join(calls) + _log_source(ind)
+
+
+def _first_step_source() -> str:
+    ind = "\n    "
     first = ind.join(f"{outs} = {call})" for outs, call in _STEP_CALLS)
-    into = ind.join(f"{call}, {outs})" for outs, call in _STEP_CALLS)
-    return (f"\n\n@njit(cache=True)\ndef _first_step({_STEP_ARGS}):{ind}{first}{log}"
-            f"{ind}return ({_WORK})\n"
-            f"\n\n@njit(cache=True)\ndef _step({_STEP_ARGS}, w):{ind}({_WORK}) = w{ind}{into}"
-            f"{log}\n")
+    return (f"\n\n@njit(cache=True)\ndef _first_step({_STEP_ARGS}):{ind}{first}"
+            f"{_log_source(ind)}{ind}return ({_WORK})\n")
 
 
 _LOOP_SOURCE = """
 import numpy as np
 from numba import njit
-""" + _step_source() + f"""
+""" + _first_step_source() + f"""
 # the positions of u, f_h and F_eff in the work tuple
 _U, _F_H, _F_EFF = {", ".join(str(_WORK.split(", ").index(n)) for n in ("u", "f_h", "F_eff"))}
 """ + """
@@ -196,7 +219,8 @@ def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pa
     # Returns (s, F_prev, n_done); stops early (n_done < n_sub) on a non-finite state and
     # returns the last finite one, so the env can terminate instead of propagating NaN.
     # Work arrays are allocated once per call: the kernels' outputs by the first step, the
-    # RK4 stages here; every later step writes into them. RK4 is written element by element:
+    # RK4 stages here; every later step (written out in the loop body, so the work arrays
+    # are locals) writes into them. RK4 is written element by element:
     # the same operations in the same order as s + 0.5*dt*k1 … s + (dt/6)*(k1 + 2 k2 + 2 k3
     # + k4).
     n_s = s.shape[0]
@@ -204,9 +228,9 @@ def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pa
     F_last = F_prev.copy()
     if n_sub <= 0:
         return s, F_last, 0
-    w = _first_step(t0, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p, pat_mem,
-                    noise[0], n_pat_noise, F_last, dt, log[0])
-    u, f_h, F_eff = w[_U], w[_F_H], w[_F_EFF]
+    (""" + _WORK + """) = _first_step(t0, s, assist, task_p, plant_p, model_p, ctrl_p,
+                                      ctrl_mem, pat_p, pat_mem, noise[0], n_pat_noise, F_last,
+                                      dt, log[0])
     k1 = np.empty(n_s)
     k2 = np.empty(n_s)
     k3 = np.empty(n_s)
@@ -217,8 +241,9 @@ def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pa
     h6 = dt / 6.0
     for k in range(n_sub):
         if k > 0:
-            _step(t0 + k * dt, s, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pat_p,
-                  pat_mem, noise[k], n_pat_noise, F_last, dt, log[k], w)
+            t = t0 + k * dt
+            noise_row = noise[k]
+            log_row = log[k]""" + step_into_source(12, "F_last") + """
         plant_deriv(s, u, f_h, plant_p, k1)
         for j in range(n_s):
             tmp[j] = s[j] + h2 * k1[j]
@@ -231,9 +256,9 @@ def run(s, t0, dt, n_sub, assist, task_p, plant_p, model_p, ctrl_p, ctrl_mem, pa
         plant_deriv(tmp, u, f_h, plant_p, k4)
         finite = True
         for j in range(n_s):
-            v = s[j] + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-            s_new[j] = v
-            if not np.isfinite(v):
+            sj = s[j] + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            s_new[j] = sj
+            if not np.isfinite(sj):
                 finite = False
         if not finite:
             return s, F_last, k
