@@ -19,37 +19,60 @@ from rehab_envs.plants.ntuh_arm.sensors import (interaction_torque, sensor_wrenc
 # ---- kernels (ABI of rehab_envs.core.kernel) ---------------------------------------------
 
 @njit(cache=True)
-def observe(s, p):
-    return s[:4].copy(), s[4:8].copy()
+def observe(s, p, x=None, xd=None):
+    if x is None:
+        x = np.empty(4)
+    if xd is None:
+        xd = np.empty(4)
+    for i in range(4):
+        x[i] = s[i]
+        xd[i] = s[4 + i]
+    return x, xd
 
 
 @njit(cache=True)
-def model(s, p):
+def model(s, p, x=None, xd=None, D=None, C=None, G=None):
     """``D = M_h + J_r``, C, ``G = G_h`` (+ friction if the variant asks for it)."""
     q = s[:4]
     qd = s[4:8]
-    M, C, G = arm_dynamics(q, qd, p)
+    M, Ca, Ga = arm_dynamics(q, qd, p)
     for i in range(4):
         M[i, i] += p[P_RJ + i]
     if p[P_FRIC_IN_G] > 0.5:
-        G = G + friction(qd, p)
-    return q.copy(), qd.copy(), M, C, G
+        Ga = Ga + friction(qd, p)
+    if D is None:
+        D = M
+    else:
+        D[:] = M
+    if C is None:
+        C = Ca
+    else:
+        C[:] = Ca
+    if G is None:
+        G = Ga
+    else:
+        G[:] = Ga
+    x, xd = observe(s, p, x, xd)
+    return x, xd, D, C, G
 
 
 @njit(cache=True)
-def regressor(s, v, a, p):
+def regressor(s, v, a, p, Y=None):
     """No linear-in-parameters regressor is provided for this plant: shape (4, 0)."""
-    return np.zeros((4, 0))
+    return np.zeros((4, 0)) if Y is None else Y
 
 
 @njit(cache=True)
-def actuate(s, F_cmd, p):
+def actuate(s, F_cmd, p, u=None, tau=None):
     """Human-joint torques saturated per joint, and robot efforts ``u = Aᵀ τ_h`` (7)."""
-    tau = np.empty(4)
+    if tau is None:
+        tau = np.empty(4)
+    if u is None:
+        u = np.empty(7)
     for i in range(4):
         lim = p[P_TL + i]
         tau[i] = min(max(F_cmd[i], -lim), lim)
-    u = np.zeros(7)
+    u[0] = 0.0
     u[1] = tau[0]
     u[2] = tau[0]
     u[3] = tau[0]
@@ -60,7 +83,7 @@ def actuate(s, F_cmd, p):
 
 
 @njit(cache=True)
-def deriv(s, u, f_h, p):
+def deriv(s, u, f_h, p, out=None):
     """ṡ: ``(M_h + J_r) θ̈ = τ_robot + f_h − C θ̇ − G_h − F − τ_lim``."""
     q = s[:4]
     qd = s[4:8]
@@ -80,16 +103,23 @@ def deriv(s, u, f_h, p):
         Gi = g * (mass[0] * Jv[0, 2, i] + mass[1] * Jv[1, 2, i])
         rhs[i] = tr[i] + f_h[i] - Gi - fr[i] - lim[i] - cq
     qdd = solve(M, rhs)
-    out = np.empty(8)
-    out[:4] = qd
-    out[4:] = qdd
+    if out is None:
+        out = np.empty(8)
+    for i in range(4):
+        out[i] = qd[i]
+        out[4 + i] = qdd[i]
     return out
 
 
 @njit(cache=True)
-def human_jacobian(s, p):
+def human_jacobian(s, p, J=None):
     """Identity: the interaction coordinates are the patient's own joints."""
-    return np.eye(4)
+    if J is None:
+        J = np.empty((4, 4))
+    J[:] = 0.0
+    for i in range(4):
+        J[i, i] = 1.0
+    return J
 
 
 @njit(cache=True)

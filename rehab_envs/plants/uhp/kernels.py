@@ -22,22 +22,36 @@ from rehab_envs.plants.uhp.estimators import estimate_ftr, estimate_ptr, sensors
 # ---- kernels (ABI of rehab_envs.core.kernel) ---------------------------------------------
 
 @njit(cache=True)
-def observe(s, p):
+def observe(s, p, x=None, xd=None):
     k = amplification(p)
-    x = np.empty(2)
-    xd = np.empty(2)
+    if x is None:
+        x = np.empty(2)
+    if xd is None:
+        xd = np.empty(2)
     x[0], x[1] = -k * s[2], -k * s[3]
     xd[0], xd[1] = -k * s[6], -k * s[7]
     return x, xd
 
 
 @njit(cache=True)
-def model(s, p):
+def model(s, p, x=None, xd=None, D=None, C=None, G=None):
     """Task-space pantograph model at P_Cn: D̂ = M_q/k_a², Ĉ = C_q/k_a², Ĝ = −G_q/k_a."""
     k = amplification(p)
     Mq, Cq, Gq = joint_space_model(s, p)
-    x, xd = observe(s, p)
-    return x, xd, Mq / (k * k), Cq / (k * k), -Gq / k
+    x, xd = observe(s, p, x, xd)
+    if D is None:
+        D = np.empty((2, 2))
+    if C is None:
+        C = np.empty((2, 2))
+    if G is None:
+        G = np.empty(2)
+    kk = k * k
+    for i in range(2):
+        for j in range(2):
+            D[i, j] = Mq[i, j] / kk
+            C[i, j] = Cq[i, j] / kk
+        G[i] = -Gq[i] / k
+    return x, xd, D, C, G
 
 
 @njit(cache=True)
@@ -68,7 +82,7 @@ def _ab_columns(phi1, p):
 
 
 @njit(cache=True)
-def regressor(s, v, a, p):
+def regressor(s, v, a, p, Y=None):
     """Y (2, 20) with ``Y @ theta = D̂ a + Ĉ(s, ẋ) v + Ĝ`` (task space at P_Cn).
 
     ``theta`` = (m_k, I1_k, I2_k, I3_k) for E1..E5 (:meth:`UHP.theta`): the pantograph model
@@ -89,7 +103,8 @@ def regressor(s, v, a, p):
     Ap, Bp, _, _ = _ab_columns(ph + _FD_H, p)
     Am, Bm, _, _ = _ab_columns(ph - _FD_H, p)
     g = p[_P_G]
-    Y = np.empty((2, 20))
+    if Y is None:
+        Y = np.empty((2, 20))
     kk = k_a * k_a
     for j in range(20):
         da = (Ap[j] - Am[j]) / (2.0 * _FD_H)
@@ -226,7 +241,7 @@ def limit_contact_force(F_cmd):
 
 
 @njit(cache=True)
-def actuate(s, F_cmd, p):
+def actuate(s, F_cmd, p, u=None, F_eff=None):
     """``u = [τ_m1, τ_m2, τ_f1, τ_f2]``: SEA-loop motor torques (saturated) and this step's
     implicit Coulomb friction torques; ``F_eff`` = the springs' present force at P_Cn.
 
@@ -235,13 +250,15 @@ def actuate(s, F_cmd, p):
     step the controller asked for more as a safety event.
     """
     tau, _, Q, tau_s = sea_loop(s, limit_contact_force(F_cmd), p)
-    u = np.empty(4)
+    if u is None:
+        u = np.empty(4)
+    if F_eff is None:
+        F_eff = np.empty(2)
     u[0], u[1] = tau[0], tau[1]
     for j in range(2):
         tau_net = tau[j] - tau_s[j] - p[_P_BM + j] * s[4 + j]
         u[2 + j] = _implicit_friction(j, s[4 + j], tau_net, p)
     k_a = amplification(p)
-    F_eff = np.empty(2)
     F_eff[0], F_eff[1] = -Q[0] / k_a, -Q[1] / k_a
     return u, F_eff
 
@@ -267,12 +284,14 @@ def motor_hold(s, qm_des, p):
 
 
 @njit(cache=True)
-def deriv(s, u, f_h, p):
+def deriv(s, u, f_h, p, out=None):
     """ṡ: motors by eq 19 (friction torque held from ``u[2:4]``), pantograph by Lagrange
     with the springs' and the patient's generalized forces (F_E = −J_xᵀ F_Cn, eq 54)."""
     n, T, Q, tau_s = spring_forces(s, p)
-    out = np.empty(8)
-    out[0:4] = s[4:8]
+    if out is None:
+        out = np.empty(8)
+    for j in range(4):
+        out[j] = s[4 + j]
     k_a = amplification(p)
     if p[_P_LOCKM] > 0.5:
         out[0], out[1], out[4], out[5] = 0.0, 0.0, 0.0, 0.0
@@ -291,13 +310,16 @@ def deriv(s, u, f_h, p):
 
 
 @njit(cache=True)
-def human_jacobian(s, p):
+def human_jacobian(s, p, J=None):
     """Identity: the patient acts at the contact point (an end-point plant)."""
-    return np.eye(2)
+    if J is None:
+        J = np.empty((2, 2))
+    J[0, 0], J[0, 1], J[1, 0], J[1, 1] = 1.0, 0.0, 0.0, 1.0
+    return J
 
 
 @njit(cache=True)
-def measure(s, f_h, p, noise):
+def measure(s, f_h, p, noise, out=None):
     """Estimated patient force at P_Cn from the prototype's sensors (quasi-static eq 52)."""
     qm, nA, nB = sensors(s, p, noise)
     P = estimate_ptr(qm, nA, nB, p)
@@ -305,7 +327,8 @@ def measure(s, f_h, p, noise):
     J = _jtr(P[0], P[1], p)
     Gq = gravity_q(P[0], P[1], p)
     k_a = amplification(p)
-    out = np.empty(2)
+    if out is None:
+        out = np.empty(2)
     for c in range(2):
         Qc = F[0] * J[0, c] + F[1] * J[1, c] + F[2] * J[2, c]
         out[c] = (Qc - Gq[c]) / k_a
