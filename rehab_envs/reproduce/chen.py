@@ -76,11 +76,15 @@ CHATTER_CUTOFF_HZ = 20.0
 
 
 @njit(cache=True)
-def chen_patient_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
+def chen_patient_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt, f=None,
+                       diag=None):
     """``pat_p = [kp (m), kd (m), cap_pos (m), cap_neg (m), tremor_amp (m), tremor_hz,
     lead_s]``: PD toward the anticipated target ``θ_d + lead·θ̇_d``."""
     m = x.shape[0]
-    f = np.empty(m)
+    if f is None:
+        f = np.empty(m)
+    if diag is None:
+        diag = np.empty(0)
     w = 2.0 * np.pi * pat_p[5 * m]
     lead = pat_p[5 * m + 1]
     for i in range(m):
@@ -88,7 +92,7 @@ def chen_patient_force(t, x, xd, des, F_robot, J_h, pat_p, mem, noise, dt):
         u = pat_p[i] * (target - x[i]) + pat_p[m + i] * (des[m + i] - xd[i])
         u = min(max(u, -pat_p[3 * m + i]), pat_p[2 * m + i])
         f[i] = u + pat_p[4 * m + i] * np.sin(w * t)
-    return f, np.empty(0)
+    return f, diag
 
 
 def patient_params(kp, kd, cap_pos, cap_neg, tremor_amp=0.0, tremor_hz=0.0, lead_s=0.0, m=4):

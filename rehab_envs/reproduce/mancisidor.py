@@ -49,6 +49,27 @@ DIFF_HALF_WINDOW = 10       # samples (±10 ms)
 
 
 @njit(cache=True)
+def _rk4(s, u, fh, p, dt, work):
+    """One RK4 step of the UHP in place, its stages in ``work`` (5, 8): the operations of
+    ``s + dt/6 (k1 + 2 k2 + 2 k3 + k4)`` element by element, nothing allocated."""
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    h2, h6 = 0.5 * dt, dt / 6.0
+    n = s.shape[0]
+    U.deriv(s, u, fh, p, k1)
+    for j in range(n):
+        tmp[j] = s[j] + h2 * k1[j]
+    U.deriv(tmp, u, fh, p, k2)
+    for j in range(n):
+        tmp[j] = s[j] + h2 * k2[j]
+    U.deriv(tmp, u, fh, p, k3)
+    for j in range(n):
+        tmp[j] = s[j] + dt * k3[j]
+    U.deriv(tmp, u, fh, p, k4)
+    for j in range(n):
+        s[j] = s[j] + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+@njit(cache=True)
 def _simulate(s0, p, n, dt, mode, amp, user_k, user_b, user_r, period):
     """mode 0: motors track sinusoids, no user; 1: motors locked, user follows a circle;
     2: motors track sinusoids, user holds the origin. Returns states, u, f_h (n rows)."""
@@ -56,6 +77,7 @@ def _simulate(s0, p, n, dt, mode, amp, user_k, user_b, user_r, period):
     Uu = np.zeros((n, 4))
     F = np.zeros((n, 2))
     s = s0.copy()
+    work = np.empty((5, 8))
     q0 = s0[0:2].copy()
     w = 2.0 * np.pi / period
     qd = np.empty(2)
@@ -82,11 +104,7 @@ def _simulate(s0, p, n, dt, mode, amp, user_k, user_b, user_r, period):
         S[k] = s
         Uu[k] = u
         F[k] = fh
-        k1 = U.deriv(s, u, fh, p)
-        k2 = U.deriv(s + 0.5 * dt * k1, u, fh, p)
-        k3 = U.deriv(s + 0.5 * dt * k2, u, fh, p)
-        k4 = U.deriv(s + dt * k3, u, fh, p)
-        s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        _rk4(s, u, fh, p, dt, work)
     return S, Uu, F
 
 
@@ -94,6 +112,7 @@ def _simulate(s0, p, n, dt, mode, amp, user_k, user_b, user_r, period):
 def _sea_response(s0, p, n, dt, amp, freq):
     """Contact force F_eff (x) of the SEA loop tracking ``amp sin(2π f t)`` (pantograph locked)."""
     s = s0.copy()
+    work = np.empty((5, 8))
     out = np.zeros(n)
     G = U.model(s, p)[4]
     F = np.zeros(2)
@@ -103,11 +122,7 @@ def _sea_response(s0, p, n, dt, amp, freq):
         F[1] = G[1]
         u, Fe = U.actuate(s, F, p)
         out[k] = Fe[0] - G[0]
-        k1 = U.deriv(s, u, zero, p)
-        k2 = U.deriv(s + 0.5 * dt * k1, u, zero, p)
-        k3 = U.deriv(s + 0.5 * dt * k2, u, zero, p)
-        k4 = U.deriv(s + dt * k3, u, zero, p)
-        s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        _rk4(s, u, zero, p, dt, work)
     return out
 
 
