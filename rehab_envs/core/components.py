@@ -71,7 +71,10 @@ def _require(obj, what: str, names: tuple[str, ...]) -> None:
 
 
 class PlantKernels(NamedTuple):
-    """The plant's njit functions (see :mod:`rehab_envs.core.kernel` for signatures)."""
+    """The plant's njit functions (see :mod:`rehab_envs.core.kernel` for signatures): each
+    takes its outputs as optional out-parameters (or, the older form, returns them);
+    :func:`rehab_envs.core.kernel.kernel_abi` checks the signature when the loop is built
+    and names the slot and the signature it wants otherwise."""
 
     observe: Callable
     model: Callable
