@@ -349,14 +349,18 @@ def _inv3(A):
 @njit(cache=True)
 def _mcg(q, qd, th, p):
     """Scalars of M, C (Christoffel) and g for parameters ``th`` (12 values)."""
+    return _mcg_cs(np.cos(q[1]), np.sin(q[1]), np.cos(q[2]), np.sin(q[2]),
+                   np.cos(q[1] + q[2]), np.sin(q[1] + q[2]), th, p)
+
+
+@njit(cache=True)
+def _mcg_cs(c2, s2, c3, s3, c23, s23, th, p):
+    """:func:`_mcg` from the cosines and sines of q2, q3 and q2 + q3."""
     l2 = p[_P_LEN_ + 1]
     grav = p[_P_G]
     I1 = th[3]
     h2, k2, I2 = th[5], th[6], th[7]
     m3, h3, k3, I3 = th[8], th[9], th[10], th[11]
-    c2, s2 = np.cos(q[1]), np.sin(q[1])
-    c3, s3 = np.cos(q[2]), np.sin(q[2])
-    c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])
     b = l2 * h3
     kk = k2 + m3 * l2 * l2
     M11 = I1 + I2 + I3 + kk * c2 * c2 + 2.0 * b * c2 * c23 + k3 * c23 * c23
@@ -425,33 +429,151 @@ def joint_regressor(q, qd, qr_d, qr_dd, p):
     return Y
 
 
+# ---- 3×3 matrices as row-major 9-tuples: the task-space model without temporaries ------
+
+@njit(cache=True)
+def _mm3(A, B):
+    """A @ B of 3×3 row-major 9-tuples (the sums of core.linalg.mm, in its order)."""
+    return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6],
+            A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
+            A[0] * B[2] + A[1] * B[5] + A[2] * B[8],
+            A[3] * B[0] + A[4] * B[3] + A[5] * B[6],
+            A[3] * B[1] + A[4] * B[4] + A[5] * B[7],
+            A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
+            A[6] * B[0] + A[7] * B[3] + A[8] * B[6],
+            A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
+            A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
+
+
+@njit(cache=True)
+def _mtm3(A, B):
+    """Aᵀ @ B of 3×3 row-major 9-tuples (core.linalg.mtm's sums, in its order)."""
+    return (A[0] * B[0] + A[3] * B[3] + A[6] * B[6],
+            A[0] * B[1] + A[3] * B[4] + A[6] * B[7],
+            A[0] * B[2] + A[3] * B[5] + A[6] * B[8],
+            A[1] * B[0] + A[4] * B[3] + A[7] * B[6],
+            A[1] * B[1] + A[4] * B[4] + A[7] * B[7],
+            A[1] * B[2] + A[4] * B[5] + A[7] * B[8],
+            A[2] * B[0] + A[5] * B[3] + A[8] * B[6],
+            A[2] * B[1] + A[5] * B[4] + A[8] * B[7],
+            A[2] * B[2] + A[5] * B[5] + A[8] * B[8])
+
+
+@njit(cache=True)
+def _sub3(A, B):
+    return (A[0] - B[0], A[1] - B[1], A[2] - B[2], A[3] - B[3], A[4] - B[4], A[5] - B[5],
+            A[6] - B[6], A[7] - B[7], A[8] - B[8])
+
+
+@njit(cache=True)
+def _inv3t(A):
+    """:func:`_inv3` of a 9-tuple (cofactors over the determinant, the same operations)."""
+    o00 = A[4] * A[8] - A[5] * A[7]
+    o01 = A[2] * A[7] - A[1] * A[8]
+    o02 = A[1] * A[5] - A[2] * A[4]
+    o10 = A[5] * A[6] - A[3] * A[8]
+    o11 = A[0] * A[8] - A[2] * A[6]
+    o12 = A[2] * A[3] - A[0] * A[5]
+    o20 = A[3] * A[7] - A[4] * A[6]
+    o21 = A[1] * A[6] - A[0] * A[7]
+    o22 = A[0] * A[4] - A[1] * A[3]
+    det = A[0] * o00 + A[1] * o10 + A[2] * o20
+    return (o00 / det, o01 / det, o02 / det, o10 / det, o11 / det, o12 / det,
+            o20 / det, o21 / det, o22 / det)
+
+
+@njit(cache=True)
+def _put3(A, out):
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[3 * i + j]
+    return out
+
+
+@njit(cache=True)
+def _jac_rate_t(s, p):
+    """(J, J̇) of :func:`jacobian_and_rate` as 9-tuples (the same expressions)."""
+    l2, l3 = p[_P_LEN_ + 1], p[_P_LEN_ + 2]
+    qd0, qd1, qd2 = s[3], s[4], s[5]
+    c1, s1 = np.cos(s[0]), np.sin(s[0])
+    c2, s2 = np.cos(s[1]), np.sin(s[1])
+    c23, s23 = np.cos(s[1] + s[2]), np.sin(s[1] + s[2])
+    w23 = qd1 + qd2
+    rho = l2 * c2 + l3 * c23
+    r2 = -l2 * s2 - l3 * s23
+    r3 = -l3 * s23
+    y3 = l3 * c23
+    rhod = r2 * qd1 + r3 * qd2
+    r2d = -l2 * c2 * qd1 - l3 * c23 * w23
+    r3d = -l3 * c23 * w23
+    y3d = -l3 * s23 * w23
+    J = (-rho * s1, c1 * r2, c1 * r3, 0.0, rho, y3, -rho * c1, -s1 * r2, -s1 * r3)
+    Jd = (-rhod * s1 - rho * c1 * qd0, -s1 * qd0 * r2 + c1 * r2d, -s1 * qd0 * r3 + c1 * r3d,
+          0.0, rhod, y3d,
+          -rhod * c1 + rho * s1 * qd0, -c1 * qd0 * r2 - s1 * r2d, -c1 * qd0 * r3 - s1 * r3d)
+    return J, Jd
+
+
 # ---- the kernel ABI ---------------------------------------------------------------------
 
 @njit(cache=True)
-def observe(s, p):
-    q = s[:3]
-    J = jacobian(q, p)
-    return forward_kinematics(q, p), mv(J, s[3:6])
+def observe(s, p, x=None, xd=None):
+    if x is None:
+        x = np.empty(3)
+    if xd is None:
+        xd = np.empty(3)
+    l1, l2, l3 = p[_P_LEN_], p[_P_LEN_ + 1], p[_P_LEN_ + 2]
+    c1, s1 = np.cos(s[0]), np.sin(s[0])
+    c2, s2 = np.cos(s[1]), np.sin(s[1])
+    c23, s23 = np.cos(s[1] + s[2]), np.sin(s[1] + s[2])
+    # forward_kinematics and J q̇ (jacobian_and_rate's J), each term once
+    rho = l2 * c2 + l3 * c23
+    r2 = -l2 * s2 - l3 * s23
+    r3 = -l3 * s23
+    x[0] = rho * c1
+    x[1] = l1 + l2 * s2 + l3 * s23
+    x[2] = -rho * s1
+    qd0, qd1, qd2 = s[3], s[4], s[5]
+    xd[0] = (-rho * s1) * qd0 + (c1 * r2) * qd1 + (c1 * r3) * qd2
+    xd[1] = 0.0 * qd0 + rho * qd1 + (l3 * c23) * qd2
+    xd[2] = (-rho * c1) * qd0 + (-s1 * r2) * qd1 + (-s1 * r3) * qd2
+    return x, xd
 
 
 @njit(cache=True)
-def task_model(s, p):
-    """(x, ẋ, D̂, Ĉ, Ĝ): D̂ = J⁻ᵀMJ⁻¹, Ĉ = J⁻ᵀ(C − M J⁻¹ J̇)J⁻¹, Ĝ = J⁻ᵀ g."""
-    q = s[:3]
-    qd = s[3:6]
-    M, C, g = joint_dynamics(q, qd, p)
-    J, Jd = jacobian_and_rate(q, qd, p)
-    Ji = _inv3(J)
-    D = mtm(Ji, mm(M, Ji))
-    Cx = mtm(Ji, mm(C - mm(M, mm(Ji, Jd)), Ji))
-    return forward_kinematics(q, p), mv(J, qd), D, Cx, mtv(Ji, g)
+def task_model(s, p, x=None, xd=None, D_out=None, C_out=None, G_out=None):
+    """(x, ẋ, D̂, Ĉ, Ĝ): D̂ = J⁻ᵀMJ⁻¹, Ĉ = J⁻ᵀ(C − M J⁻¹ J̇)J⁻¹, Ĝ = J⁻ᵀ g.
+
+    The products of :func:`joint_dynamics`' M, C, g and J⁻¹ in 9-tuples (no temporaries),
+    the same sums in the same order as the array form.
+    """
+    if D_out is None:
+        D_out = np.empty((3, 3))
+    if C_out is None:
+        C_out = np.empty((3, 3))
+    if G_out is None:
+        G_out = np.empty(3)
+    qd0, qd1, qd2 = s[3], s[4], s[5]
+    M11, M22, M23, M33, f2, f3, bs3, g2, g3 = _mcg(s[:3], s[3:6], p[_P_TH:_P_TH + N_THETA], p)
+    M = (M11, 0.0, 0.0, 0.0, M22, M23, 0.0, M23, M33)
+    C = (0.5 * (f2 * qd1 + f3 * qd2), 0.5 * f2 * qd0, 0.5 * f3 * qd0,
+         -0.5 * f2 * qd0, -bs3 * qd2, -bs3 * (qd1 + qd2),
+         -0.5 * f3 * qd0, bs3 * qd1, 0.0)
+    J, Jd = _jac_rate_t(s, p)
+    Ji = _inv3t(J)
+    _put3(_mtm3(Ji, _mm3(M, Ji)), D_out)
+    _put3(_mtm3(Ji, _mm3(_sub3(C, _mm3(M, _mm3(Ji, Jd))), Ji)), C_out)
+    for i in range(3):      # Ĝ = J⁻ᵀ g with g = (0, g2, g3)
+        G_out[i] = Ji[i] * 0.0 + Ji[3 + i] * g2 + Ji[6 + i] * g3
+    x, xd = observe(s, p, x, xd)
+    return x, xd, D_out, C_out, G_out
 
 
 model = task_model
 
 
 @njit(cache=True)
-def regressor(s, v, a, p):
+def regressor(s, v, a, p, Y=None):
     """Task-space Y (3×12) with ``Y θ = D̂ a + Ĉ(s) v + Ĝ`` (= J⁻ᵀ Y_d(q, q̇, J⁻¹v, J⁻¹(a − J̇J⁻¹v)))."""
     q = s[:3]
     qd = s[3:6]
@@ -459,14 +581,16 @@ def regressor(s, v, a, p):
     Ji = _inv3(J)
     qv = mv(Ji, v)
     qa = mv(Ji, a - mv(Jd, qv))
-    return mtm(Ji, joint_regressor(q, qd, qv, qa, p))
+    return mtm(Ji, joint_regressor(q, qd, qv, qa, p), Y)
 
 
 @njit(cache=True)
-def actuate(s, F_cmd, p):
+def actuate(s, F_cmd, p, tau=None, F_eff=None):
     """Joint torques τ = Jᵀ F saturated at ±limit, and the force F_eff = J⁻ᵀ τ they make."""
     J = jacobian(s[:3], p)
-    tau = mtv(J, F_cmd)
+    tau = mtv(J, F_cmd, tau)
+    if F_eff is None:
+        F_eff = np.empty(3)
     lim = p[_P_TLIM]
     sat = False
     for i in range(3):
@@ -474,35 +598,57 @@ def actuate(s, F_cmd, p):
             sat = True
             tau[i] = min(max(tau[i], -lim), lim)
     if not sat:
-        return tau, F_cmd.copy()
-    return tau, mtv(_inv3(J), tau)
+        F_eff[:] = F_cmd
+        return tau, F_eff
+    return tau, mtv(_inv3(J), tau, F_eff)
 
 
 @njit(cache=True)
-def deriv(s, u, f_h, p):
-    """ṡ for s = [q, q̇]: q̈ = M⁻¹(τ + Jᵀ f_h − C q̇ − g) (M is block diagonal: 1 + 2×2)."""
-    q = s[:3]
-    qd = s[3:6]
-    J = jacobian(q, p)
-    zero = np.zeros(3)
-    h = _dyn(q, qd, qd, zero, p[_P_TH:_P_TH + N_THETA], p)      # C q̇ + g
-    M11, M22, M23, M33, _, _, _, _, _ = _mcg(q, qd, p[_P_TH:_P_TH + N_THETA], p)
-    r0 = u[0] + J[0, 0] * f_h[0] + J[2, 0] * f_h[2] - h[0]
-    r1 = u[1] + J[0, 1] * f_h[0] + J[1, 1] * f_h[1] + J[2, 1] * f_h[2] - h[1]
-    r2 = u[2] + J[0, 2] * f_h[0] + J[1, 2] * f_h[1] + J[2, 2] * f_h[2] - h[2]
+def deriv(s, u, f_h, p, out=None):
+    """ṡ for s = [q, q̇]: q̈ = M⁻¹(τ + Jᵀ f_h − C q̇ − g) (M is block diagonal: 1 + 2×2).
+
+    :func:`_mcg` and the C q̇ + g of :func:`_dyn` (a = 0, v = q̇) and J of
+    :func:`jacobian_and_rate`, each trigonometric term evaluated once, in scalars.
+    """
+    if out is None:
+        out = np.empty(6)
+    l2, l3 = p[_P_LEN_ + 1], p[_P_LEN_ + 2]
+    q0, q1, q2, qd0, qd1, qd2 = s[0], s[1], s[2], s[3], s[4], s[5]
+    c1, s1 = np.cos(q0), np.sin(q0)
+    c2, s2 = np.cos(q1), np.sin(q1)
+    c3, s3 = np.cos(q2), np.sin(q2)
+    c23, s23 = np.cos(q1 + q2), np.sin(q1 + q2)
+    rho = l2 * c2 + l3 * c23
+    r2 = -l2 * s2 - l3 * s23
+    r3 = -l3 * s23
+    M11, M22, M23, M33, f2, f3, bs3, g2, g3 = _mcg_cs(c2, s2, c3, s3, c23, s23,
+                                                      p[_P_TH:_P_TH + N_THETA], p)
+    # C q̇ + g
+    h0 = 0.5 * (f2 * qd1 + f3 * qd2) * qd0 + 0.5 * qd0 * (f2 * qd1 + f3 * qd2)
+    h1 = -0.5 * f2 * qd0 * qd0 - bs3 * qd2 * qd1 - bs3 * (qd1 + qd2) * qd2 + g2
+    h2_ = -0.5 * f3 * qd0 * qd0 + bs3 * qd1 * qd1 + g3
+    r0 = u[0] + (-rho * s1) * f_h[0] + (-rho * c1) * f_h[2] - h0
+    r1 = u[1] + (c1 * r2) * f_h[0] + rho * f_h[1] + (-s1 * r2) * f_h[2] - h1
+    r2_ = u[2] + (c1 * r3) * f_h[0] + (l3 * c23) * f_h[1] + (-s1 * r3) * f_h[2] - h2_
     det = M22 * M33 - M23 * M23
-    out = np.empty(6)
-    out[:3] = qd
+    out[0] = qd0
+    out[1] = qd1
+    out[2] = qd2
     out[3] = r0 / M11
-    out[4] = (M33 * r1 - M23 * r2) / det
-    out[5] = (M22 * r2 - M23 * r1) / det
+    out[4] = (M33 * r1 - M23 * r2_) / det
+    out[5] = (M22 * r2_ - M23 * r1) / det
     return out
 
 
 @njit(cache=True)
-def human_jacobian(s, p):
+def human_jacobian(s, p, J=None):
     """Identity: the patient acts at the end effector (an end-point plant)."""
-    return np.eye(3)
+    if J is None:
+        J = np.empty((3, 3))
+    J[:] = 0.0
+    for i in range(3):
+        J[i, i] = 1.0
+    return J
 
 
 measure = ideal_measure   # an ideal end-effector force sensor
