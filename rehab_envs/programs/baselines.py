@@ -59,7 +59,8 @@ class SchedulePolicy:
         raise NotImplementedError
 
     def session(self, env: ProgramEnv, obs):
-        return env.step(env.action_from_help(self.level(env)))
+        # step_help: the level itself, whatever the env's action mode (residual or not)
+        return env.step_help(self.level(env))
 
 
 @dataclass
@@ -248,18 +249,25 @@ def search_noise_seeds(patient_seed: int, n: int = 1) -> list[int]:
     return [SEARCH_NOISE_OFFSET + i * 2 ** 56 + int(patient_seed) for i in range(n)]
 
 
-def oracle_schedule(env, patient_seed: int, family: Sequence[Schedule] | None = None,
-                    n_noise: int = 1) -> Schedule:
-    """The best schedule of ``family`` (default :func:`oracle_family`) for this patient,
-    chosen on his own simulated program (his hidden parameters) by the mean return over
-    ``n_noise`` search noise seeds (:func:`search_noise_seeds`). Cost: ``len(family) ·
-    n_noise`` programs."""
+def oracle_search(env, patient_seed: int, family: Sequence[Schedule] | None = None,
+                  n_noise: int = 1) -> tuple[Schedule, dict[str, float]]:
+    """The oracle's search for one patient: the best schedule of ``family`` (default
+    :func:`oracle_family`) on his own simulated program (his hidden parameters) by the mean
+    return over ``n_noise`` search noise seeds (:func:`search_noise_seeds`), and every
+    schedule's mean search return by name. Cost: ``len(family) · n_noise`` programs."""
     u = getattr(env, "unwrapped", env)
     fam = list(family or oracle_family(u.program.sessions))
     seeds = search_noise_seeds(patient_seed, n_noise)
-    rets = [np.mean([run_course(u, s, patient_seed, ns).ret for ns in seeds]) for s in fam]
+    rets = [float(np.mean([run_course(u, s, patient_seed, ns).ret for ns in seeds]))
+            for s in fam]
     best = fam[int(np.argmax(rets))]
-    return Schedule(best.levels, f"oracle ({best.name})")
+    return Schedule(best.levels, f"oracle ({best.name})"), {s.name: r for s, r in zip(fam, rets)}
+
+
+def oracle_schedule(env, patient_seed: int, family: Sequence[Schedule] | None = None,
+                    n_noise: int = 1) -> Schedule:
+    """The oracle's chosen schedule for this patient (:func:`oracle_search`)."""
+    return oracle_search(env, patient_seed, family, n_noise)[0]
 
 
 class Oracle:
@@ -273,6 +281,8 @@ class Oracle:
         self.family = family
         self.n_noise = int(n_noise)
         self._cache: dict[int, Schedule] = {}
+        #: patient seed -> {schedule name: mean search return} (what the search saw)
+        self.search_returns: dict[int, dict[str, float]] = {}
 
     def reset(self) -> None:
         pass
@@ -281,7 +291,7 @@ class Oracle:
         if patient_seed not in self._cache:
             # a copy of the program env: the search must not disturb the running program
             import copy
-            self._cache[patient_seed] = oracle_schedule(
+            self._cache[patient_seed], self.search_returns[patient_seed] = oracle_search(
                 copy.deepcopy(getattr(env, "unwrapped", env)), patient_seed, self.family,
                 self.n_noise)
         return self._cache[patient_seed]

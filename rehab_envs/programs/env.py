@@ -22,6 +22,7 @@ probe**. One :meth:`ProgramEnv.step` is one session:
 | action (Box(-1, 1, (1,))) | meaning |
 |---|---|
 | a | help level h ∈ [0, 1] in the controller's more-help direction, every assistance parameter at once: h = (a + 1)/2 (``action_map="linear"``) or ((a + 1)/2)² (``"square"``, for controllers whose effective range is their low end) |
+| a, with ``residual`` | a bounded correction δ = scale · a to a baseline (``residual={"help": h0, "scale": s}``: h = clip(h0 + δ, 0, 1); ``residual={"law": {"f": f, "c": c}, "scale": s}``: every practice trial run by the greedy-AAN law from the least help, the help applied each period clip(u + δ, 0, 1), u the law's own level). a = 0 *is* that baseline (bitwise: ``tests/test_programs_residual.py``) |
 
 Observation (float32): ``[baseline probe error (pu), progress k/S]`` then, for each of the
 last ``history`` sessions, most recent first (zeros before the first session),
@@ -92,7 +93,9 @@ class ProgramSpec:
     merged into its registered defaults as ``gym.make`` kwargs are; ``patient`` (a
     population with recovery parameters; None: the base id's) and ``backend`` are set on
     top of them (separate fields, so ``gym.make(id, patient=...)`` keeps the registered
-    ``env_kwargs``).
+    ``env_kwargs``). ``residual`` (None: the action is the level) makes the action a
+    bounded correction to a baseline, so that a zero action is that baseline (module doc;
+    :func:`checked_residual`).
     """
 
     base_id: str
@@ -106,6 +109,7 @@ class ProgramSpec:
     env_kwargs: dict = field(default_factory=dict)
     patient: str | None = None
     backend: str = "analytic"
+    residual: dict | None = None
 
     def checked(self) -> "ProgramSpec":
         if self.base_id not in registry.ENVS:
@@ -124,7 +128,36 @@ class ProgramSpec:
         if not isinstance(self.env_kwargs, dict):
             raise ValueError(f"program env_kwargs must be a dict, got "
                              f"{type(self.env_kwargs).__name__}")
+        checked_residual(self.residual)
         return self
+
+
+def checked_residual(res: dict | None) -> dict | None:
+    """Validate a ``residual`` setting: None, ``{"help": h0, "scale": s}`` (h0 in [0, 1])
+    or ``{"law": {"f": f, "c": c}, "scale": s}`` (the greedy-AAN law's forgetting factor in
+    (0, 1] and gain > 0; its tolerance is the base env's); ``scale`` in (0, 1] (help units
+    per unit of action)."""
+    if res is None:
+        return None
+    allowed = "{'help': h0, 'scale': s} or {'law': {'f': f, 'c': c}, 'scale': s}"
+    if not isinstance(res, dict) or set(res) not in ({"help", "scale"}, {"law", "scale"}):
+        raise ValueError(f"program residual must be None, {allowed}; got {res!r}")
+    finite_number("program residual scale", res["scale"], gt=0.0)
+    if res["scale"] > 1.0:
+        raise ValueError(f"program residual scale must be in (0, 1], got {res['scale']!r}")
+    if "help" in res:
+        finite_number("program residual help", res["help"], ge=0.0)
+        if res["help"] > 1.0:
+            raise ValueError(f"program residual help must be in [0, 1], got {res['help']!r}")
+    else:
+        law = res["law"]
+        if not isinstance(law, dict) or set(law) != {"f", "c"}:
+            raise ValueError(f"program residual law must be {{'f': f, 'c': c}}, got {law!r}")
+        finite_number("program residual law f", law["f"], gt=0.0)
+        finite_number("program residual law c", law["c"], gt=0.0)
+        if law["f"] > 1.0:
+            raise ValueError(f"program residual law f must be in (0, 1], got {law['f']!r}")
+    return res
 
 
 class SessionRecord(NamedTuple):
@@ -284,7 +317,40 @@ class ProgramEnv(gym.Env):
         return int(v)
 
     def step(self, action):
-        return self._session(self.help_from_action(action), None)
+        res = self.program.residual
+        if res is None:
+            return self._session(self.help_from_action(action), None)
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (1,) or not np.isfinite(a).all():
+            raise ValueError(f"program action must be one finite value, got {action!r}")
+        delta = float(res["scale"]) * min(max(float(a[0]), -1.0), 1.0)
+        if "help" in res:
+            return self._session(min(max(float(res["help"]) + delta, 0.0), 1.0), None)
+        return self._session(min(max(delta, 0.0), 1.0), self._offset_law(delta))
+
+    def step_help(self, h: float):
+        """One session at help level ``h`` in [0, 1] whatever the action mode (the
+        schedule baselines and the oracle use it)."""
+        h = float(h)
+        if not (math.isfinite(h) and 0.0 <= h <= 1.0):
+            raise ValueError(f"help level must be in [0, 1], got {h!r}")
+        return self._session(h, None)
+
+    def _offset_law(self, delta: float):
+        """A factory of the residual's per-trial law: the greedy-AAN level u (from 0 each
+        trial) plus ``delta``, clipped; with delta = 0 it is the law itself."""
+        from rehab_envs.baselines import adapt_assistance   # lazy: the env layer stays light
+        tol = self.env_spec.error_tolerance
+        f, c = float(self.program.residual["law"]["f"]), float(self.program.residual["law"]["c"])
+
+        def factory():
+            u = [0.0]
+
+            def law(h, e):
+                u[0] = float(adapt_assistance(u[0], e, tol, f, c))
+                return u[0] + delta
+            return law
+        return factory
 
     def step_with_law(self, law: PeriodLaw, start_help: float = 0.0):
         """One session whose practice trials are run by ``law`` period by period
@@ -293,7 +359,7 @@ class ProgramEnv(gym.Env):
         within-episode adaptive law this way; a learned policy's action stays the level."""
         if not callable(law):
             raise TypeError(f"law must be callable (help, rms_error) -> help, got {law!r}")
-        return self._session(float(start_help), law)
+        return self._session(float(start_help), lambda: law)
 
     # -- one session -------------------------------------------------------------------------
     def _patient_dict(self) -> dict:
@@ -352,7 +418,7 @@ class ProgramEnv(gym.Env):
         r = self.run_trial(0.0, noise)
         return r.summary.rms_error_pu, r.blown or r.n_steps < self.trial_steps
 
-    def _session(self, h: float, law: PeriodLaw | None):
+    def _session(self, h: float, law_factory: Callable[[], PeriodLaw] | None):
         if self._k is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
@@ -362,6 +428,7 @@ class ProgramEnv(gym.Env):
         state = self._state
         errs, wv, wa, steps, safety, helps, blown = [], 0.0, 0.0, 0, 0, [], False
         for j in range(spec.trials):
+            law = law_factory() if law_factory is not None else None
             r = self.run_trial(h, np.random.default_rng([self._noise_seed, k, j]), law, patient)
             state = trial_update(state, r.summary, self._rp)
             errs.append(r.summary.rms_error_pu)

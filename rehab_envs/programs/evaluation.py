@@ -48,10 +48,12 @@ def oracle_noises_for(env_id: str) -> int:
 
 def run_baselines(env, train_seeds: Sequence[int], test_seeds: Sequence[int], *,
                   candidates: dict | None = None, oracle: bool = True, oracle_noises: int = 1,
-                  log: Callable[[str], None] | None = None) -> tuple[dict, dict]:
+                  log: Callable[[str], None] | None = None,
+                  search_out: dict | None = None) -> tuple[dict, dict]:
     """({name: [Course per held-out patient]}, {name: the chosen policy's name}) of every
     baseline (fitted on ``train_seeds``) and, with ``oracle``, of the oracle (its search
-    averaged over ``oracle_noises`` noise seeds)."""
+    averaged over ``oracle_noises`` noise seeds). ``search_out`` (a dict), if given,
+    receives the oracle's search returns {patient seed: {schedule: mean return}}."""
     u = getattr(env, "unwrapped", env)
     fitted = fit_baselines(u, train_seeds, candidates or candidate_baselines(), log)
     courses, chosen = {}, {}
@@ -63,6 +65,8 @@ def run_baselines(env, train_seeds: Sequence[int], test_seeds: Sequence[int], *,
         courses[ORACLE] = [run_course(u, orc, p) for p in test_seeds]
         chosen[ORACLE] = "per patient: " + ", ".join(
             orc.schedule_for(u, p).name.removeprefix("oracle (").rstrip(")") for p in test_seeds)
+        if search_out is not None:
+            search_out.update(orc.search_returns)
     return courses, chosen
 
 
@@ -273,3 +277,48 @@ def evaluate_programs(env, test_seeds: Sequence[int], train_seeds: Sequence[int]
     if out_dir is not None:
         write_report(Path(out_dir), env_id, courses, summary)
     return summary
+
+
+# ------------------------------------------------------------- over training seeds
+def courses_to_json(courses: dict) -> dict:
+    """{name: [Course]} as plain JSON values (floats kept exactly: ``repr`` round-trips)."""
+    return {n: [{"patient_seed": c.patient_seed, "probes_pu": list(c.probes_pu),
+                 "rewards": list(c.rewards), "helps": list(c.helps)} for c in cs]
+            for n, cs in courses.items()}
+
+
+def courses_from_json(data: dict) -> dict:
+    return {n: [Course(int(c["patient_seed"]), tuple(c["probes_pu"]), tuple(c["rewards"]),
+                       tuple(c["helps"])) for c in cs] for n, cs in data.items()}
+
+
+def seeds_summary(learned: Sequence[Sequence[Course]], courses: dict,
+                  margin: float = PROGRAM_MARGIN) -> dict:
+    """The learned policy over K training seeds (``learned[s]``: seed s's courses on the
+    held-out patients, in the baselines' order) against every policy of ``courses`` (the
+    baselines and the oracle, computed once): crossed-bootstrap Δ (K seeds × N patients
+    against one baseline row), P(improvement), verdict, per-seed Δ and the fraction of
+    the oracle gap closed (of the mean over seeds and patients, and per seed)."""
+    seeds = [list(cs) for cs in learned]
+    order = [c.patient_seed for c in next(iter(courses.values()))]
+    for k, cs in enumerate(seeds):
+        if [c.patient_seed for c in cs] != order:
+            raise ValueError(f"seed {k}'s courses are not on the baselines' patients {order}")
+    x = np.array([returns(cs) for cs in seeds])
+    means = {n: float(np.mean(returns(cs))) for n, cs in courses.items()}
+    best = best_baseline(courses)
+    out = {"n_seeds": x.shape[0], "n_patients": x.shape[1], "margin": margin,
+           "learned_mean": float(x.mean()), "learned_seed_means": x.mean(axis=1).tolist(),
+           "means": means, "best_baseline": best, "vs": {}, "vs_per_seed": {}}
+    for n, cs in courses.items():
+        y = returns(cs)
+        out["vs"][n] = compare(x, y, margin)
+        out["vs_per_seed"][n] = [float(np.mean(r - y)) for r in x]
+    if ORACLE in courses:
+        out["headroom"] = headroom(courses, margin)
+        out["oracle_gap_closed"] = gap_closed(float(x.mean()), means[best], means[ORACLE])
+        out["oracle_gap_closed_per_seed"] = [gap_closed(float(r.mean()), means[best],
+                                                        means[ORACLE]) for r in x]
+        others = [n for n in courses if n != ORACLE]
+        out["beats_every_baseline"] = all(out["vs"][n]["delta_low"] > 0 for n in others)
+    return out
