@@ -24,11 +24,11 @@ env:
   action_period_s: 0.1     # not used by a program (one action = one session)
   dt_s: 0.001              # not used by a program (the base env's 1 kHz step)
   reward_weights: {}
-  kwargs: {}
+  kwargs: {residual: {law: {f: 0.97, c: 0.3}, scale: 0.3}}   # residual on greedy AAN (below)
 
 train:
   algo: ppo
-  timesteps: 6000
+  timesteps: 3000
   seed: 0
   n_envs: 2
   vec_env: dummy
@@ -36,8 +36,8 @@ train:
   torch_threads: 1
   normalize_obs: true
   normalize_reward: true
-  checkpoint_freq: 1200
-  eval_freq: 1200
+  checkpoint_freq: 600
+  eval_freq: 600
   eval_episodes: 4
   train_patients: 1000
   progress_bar: false
