@@ -132,6 +132,32 @@ def e0_rule(pid: str, data: dict) -> tuple[list, list[str]]:
     return [out[p] for p in order], rules
 
 
+def trained_rules(pid: str, data: dict, n_sets: int, n_patients: int) -> tuple[list, list]:
+    """The e_0 rule *learned on training patients*: for each of ``n_sets`` disjoint sets
+    of ``n_patients`` patients of the ``train`` cohort (the role of a training seed), the
+    oracle's search on each patient (his own program, search noise), :func:`rule_fit` on
+    the set, then the rule run on the held-out patients (the evaluation's noise). Returns
+    the courses per set and the fitted rules."""
+    from rehab_envs.programs.baselines import oracle_family, oracle_search, run_course
+    env = make_program(pid)
+    fam = {s.name: s for s in oracle_family(env.program.sessions)}
+    pats = cohort_seeds("train", n_sets * n_patients)
+    test = data["key"]["test_seeds"]
+    out, rules = [], []
+    for k in range(n_sets):
+        fit_on = [int(p) for p in pats[k * n_patients:(k + 1) * n_patients]]
+        e0, search = {}, {}
+        for p in fit_on:
+            _, search[p] = oracle_search(env, p)
+            env.reset(seed=0, options={"patient_seed": p, "noise_seed": p})
+            e0[p] = env.baseline_probe_pu
+        t, a, b = rule_fit(e0, search, fit_on)
+        rules.append(f"set {k}: {a} if e_0 < {t:.3f} pu else {b}")
+        out.append([run_course(env, fam[a] if c.probes_pu[0] < t else fam[b], p)
+                    for p, c in zip(test, courses_from_json(data["courses"])["oracle"])])
+    return out, rules
+
+
 def report(pid: str, data: dict, s: dict, runs: list[str]) -> str:
     ch = data["chosen"]
     rows = [f"### {pid}: {s['n_seeds']} seeds × {s['n_patients']} held-out patients", "",
@@ -166,6 +192,10 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=None, help="append the report to this file")
     ap.add_argument("--rule", action="store_true",
                     help="also the one-input rule on e_0 (cross-fitted; e0_rule)")
+    ap.add_argument("--rule-sets", type=int, default=0,
+                    help="also the e_0 rule learned on this many disjoint training sets")
+    ap.add_argument("--rule-patients", type=int, default=8,
+                    help="training patients per set of --rule-sets")
     args = ap.parse_args(argv)
     data = baseline_cache(args.id, args.train, args.test, args.cache, args.oracle_noises)
     courses = courses_from_json(data["courses"])
@@ -182,6 +212,18 @@ def main(argv=None) -> None:
         if args.out:
             with open(args.out.with_name(args.out.stem + "_rule.md"), "a") as f:
                 f.write(text.replace("**learned**", "**e_0 rule**") + "\n")
+    if args.rule_sets:
+        c0 = time.process_time()
+        rc, rules = trained_rules(args.id, data, args.rule_sets, args.rule_patients)
+        s = seeds_summary(rc, courses, PROGRAM_MARGIN)
+        text = report(args.id, data, s, ["e_0 rule learned on training patients: "
+                                         + "; ".join(rules) +
+                                         f" ({time.process_time() - c0:.0f} CPU s)"])
+        text = text.replace("**learned**", "**e_0 rule (train)**")
+        print(text, flush=True)
+        if args.out:
+            with open(args.out.with_name(args.out.stem + "_trained_rule.md"), "a") as f:
+                f.write(text + "\n")
     if not args.runs:
         return
     learned, names = [], []

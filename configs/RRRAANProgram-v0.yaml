@@ -8,9 +8,17 @@
 # - env.kwargs are ProgramSpec fields (sessions, trials, trial_s, history, ...) overriding
 #   the registered program; {} = the registered settings. action_period_s/dt_s/task are
 #   the base env's and are not used by a program.
+# - env.kwargs.residual (issue 19, second round): the action is a correction
+#   delta = 0.3 * a to greedy AAN (f = 0.97, c = 0.3: the best non-oracle baseline of the headroom
+#   table, fitted on the train cohort), added to the law's help every 0.1-s period of the
+#   practice trials. A zero action *is* greedy AAN (tests/test_programs_residual.py) and
+#   PPO's initial mean is ~0, so learning starts at the strongest baseline instead of at
+#   h = 0.5 (the first round's policies were worse than it: docs/programs.md).
+# - budget: 1800 steps (300 programs) per seed, 3 seeds: what fit this session's
+#   two shared cores (results over seeds: docs/programs.md).
 # - train.vec_env dummy, action_mode absolute: a program env has no native vector env and
 #   its action is a level, not a change.
-# - budget: one program costs ~1 s of one core (benchmarks/bench_programs.py), so 6000
+# - cost: one program costs ~1 s of one core (benchmarks/bench_programs.py), so 6000
 #   steps (1000 programs) are ~17-25 min of training on one core of this machine, under
 #   the 30-minute goal; n_steps 24 x 2 envs = 8 programs per PPO update.
 # - gamma 1.0: the return is the course's total gain (6 steps), nothing to discount.
@@ -28,7 +36,7 @@ env:
 
 train:
   algo: ppo
-  timesteps: 3000
+  timesteps: 1800
   seed: 0
   n_envs: 2
   vec_env: dummy
@@ -64,7 +72,7 @@ ppo:
   activation: tanh
 
 evaluate:
-  episodes: 8              # held-out patients (test cohort)
+  episodes: 24             # held-out patients (test cohort): what resolves a Δ of ~0.004 (docs/programs.md)
   search_patients: 4       # training patients the program baselines are fitted on
   # the program evaluation (rehab_envs/programs/evaluation.py) uses its own grids; these
   # keys of the single-episode evaluation are not used for a program
