@@ -109,3 +109,24 @@ def test_seeds_summary_pools_seeds_against_one_baseline_row_and_round_trips_json
     assert back == base
     with pytest.raises(ValueError, match="not on the baselines' patients"):
         E.seeds_summary([learned[0][::-1]], base)
+
+
+def test_e0_rule_fit_finds_the_threshold_and_the_two_schedules():
+    import sys
+    from pathlib import Path
+    root = str(Path(__file__).resolve().parents[1])
+    if root not in sys.path:
+        sys.path.insert(0, root)
+    from benchmarks.program_seeds import rule_fit
+    e0 = {p: 0.2 + 0.3 * p for p in range(8)}                  # 0.2 … 2.3 pu
+    # strong patients (e_0 < 1) do best with "constant 0", weak ones with "constant 0.2"
+    search = {p: {"constant 0": 0.1 if e0[p] < 1 else 0.0,
+                  "constant 0.2": 0.0 if e0[p] < 1 else 0.1,
+                  "constant 0.4": 0.05} for p in e0}
+    t, a, b = rule_fit(e0, search, list(e0))
+    assert (a, b) == ("constant 0", "constant 0.2")
+    assert 0.8 < t < 1.1                                         # between 0.8 and 1.1 pu
+    # one best schedule for all: the rule may put everyone on one side
+    flat = {p: {"constant 0": 0.0, "constant 0.4": 0.1} for p in e0}
+    t, a, b = rule_fit(e0, flat, list(e0))
+    assert all((a if e0[p] < t else b) == "constant 0.4" for p in e0)
