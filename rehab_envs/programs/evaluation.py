@@ -5,6 +5,9 @@ on the held-out ones; :func:`headroom` compares the oracle with the best non-ora
 baseline; :func:`evaluate_programs` adds a learned policy (any object with
 ``predict(obs, state, episode_start, deterministic)``) and writes the report
 (``report.md``, ``results.csv``, ``summary.json``, the recovery curves as PNG).
+Over training seeds, :func:`seeds_summary` judges K seeds' courses against baselines and
+an oracle computed once (:func:`courses_to_json` / :func:`courses_from_json` cache them;
+``benchmarks/program_seeds.py``).
 
 Scores: a course's return (the final unassisted gain (e_0 − e_S)/e_0 minus the safety
 terms). The equivalence margin :data:`PROGRAM_MARGIN` (*ours*) is 0.005: half a point of
