@@ -79,12 +79,12 @@ def baseline_cache(pid: str, n_train: int, n_test: int, path: Path | None,
     return data
 
 
-def learned_of_run(run: Path, test_seeds) -> tuple[list, float]:
+def learned_of_run(run: Path, test_seeds, which: str | None = None) -> tuple[list, float, str]:
     from agents import factory
     from agents.config import load_config
     cfg = load_config(run / "config.yaml")
     env = factory.make_env(cfg)
-    policy, model_path = factory.load_policy(run, cfg, env)
+    policy, model_path = factory.load_policy(run, cfg, env, which)
     c0 = time.process_time()
     out = learned_courses(env, policy, test_seeds)
     env.close()
@@ -190,6 +190,8 @@ def main(argv=None) -> None:
     ap.add_argument("--cache", type=Path, default=None)
     ap.add_argument("--runs", type=Path, nargs="*", default=[])
     ap.add_argument("--out", type=Path, default=None, help="append the report to this file")
+    ap.add_argument("--which", choices=("best", "final"), default=None,
+                    help="the runs' model (default: best if present, as evaluate.py --run)")
     ap.add_argument("--rule", action="store_true",
                     help="also the one-input rule on e_0 (cross-fitted; e0_rule)")
     ap.add_argument("--rule-sets", type=int, default=0,
@@ -228,7 +230,7 @@ def main(argv=None) -> None:
         return
     learned, names = [], []
     for run in args.runs:
-        cs, cpu, mp = learned_of_run(run, data["key"]["test_seeds"])
+        cs, cpu, mp = learned_of_run(run, data["key"]["test_seeds"], args.which)
         learned.append(cs)
         names.append(f"{run.name} ({Path(mp).name}, {cpu:.0f} CPU s)")
         print(f"{run}: mean return {np.mean(returns(cs)):.4f} ({cpu:.0f} CPU s)", flush=True)
