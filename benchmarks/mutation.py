@@ -82,8 +82,12 @@ _METRICS_TESTS = ("tests/test_metrics_episode.py", "tests/test_metrics_sparc.py"
                   "tests/test_metrics_assist.py", "tests/test_envs.py")
 # the reward, the safety events and the observation (tests written for them in issue 24;
 # before them, test_envs.py's reward test compared the reward with the sum of its terms)
-_REWARD_TESTS = ("tests/test_env_reward.py", "tests/test_metrics_assist.py")
-_OBS_TESTS = ("tests/test_env_observation.py", "tests/test_action_reaches_controller.py")
+_REWARD_TESTS = ("tests/test_env_reward.py", "tests/test_metrics_assist.py",
+                 "tests/test_env_step_kernel.py")
+# since issue 21 a step's observation comes from the compiled step kernel: its test holds the
+# kernel to AssistEnv._obs (the reference), so an _obs mutant is killed through it too
+_OBS_TESTS = ("tests/test_env_observation.py", "tests/test_action_reaches_controller.py",
+              "tests/test_env_step_kernel.py")
 _STAT_TESTS = ("tests/test_statistics.py", "tests/test_train_evaluate.py::test_statistics",
                "tests/test_train_evaluate.py::test_verdict_follows_the_intervals",
                "tests/test_compare.py")
@@ -154,11 +158,17 @@ TARGETS = (
     # the reward (a public function of the block summary since the Simulation refactor)
     Target("rehab_envs/envs/reward.py", ("reward_terms", "weighted_reward"), _REWARD_TESTS,
            ops=ALL_OPS),
-    # the safety events and the block summary the reward and observation read (the speed
-    # work may move the summary into compiled code: edit the row when it does)
+    # the safety events and the block summary the reward and observation read (the Python
+    # reference; the compiled block summary and step kernel of issue 21 have their own rows)
     Target("rehab_envs/metrics.py", ("safety_event_steps", "summarise_block"),
            _REWARD_TESTS + ("tests/test_env_observation.py", "tests/test_metrics_episode.py"),
            max_mutants=12, ops=ALL_OPS),
+    # the compiled step (issue 21): the block summary with numpy's pairwise sums, and the
+    # reward terms + observation in one call, held to the Python reference above
+    Target("rehab_envs/metrics.py", ("block_summary", "pairwise_sum", "_pairwise_block"),
+           ("tests/test_env_step_kernel.py",) + _REWARD_TESTS, max_mutants=14, ops=ALL_OPS),
+    Target("rehab_envs/envs/step_kernel.py", ("step_outputs",),
+           ("tests/test_env_step_kernel.py",) + _OBS_TESTS, max_mutants=12, ops=ALL_OPS),
     # the observation's values and the action's map onto the controller's range
     Target("rehab_envs/envs/assist_env.py", ("AssistEnv._obs", "AssistEnv._to_physical"),
            _OBS_TESTS, max_mutants=10, ops=ALL_OPS),
