@@ -150,7 +150,7 @@ TARGETS = (
            ("tests/test_mutants_plants.py", "tests/test_uhp.py"), max_mutants=4),
     # ---- the RL layer (issue 24): what a learner optimises and what a result reports ----
     # episode metrics: the per-block pass (njit) and the accumulator (Python)
-    Target("rehab_envs/metrics.py", ("block_stats",), _METRICS_TESTS, max_mutants=14,
+    Target("rehab_envs/metrics.py", ("block_stats", "_add_row_stats"), _METRICS_TESTS, max_mutants=14,
            ops=ALL_OPS),
     Target("rehab_envs/metrics.py", ("EpisodeAccumulator.add", "EpisodeAccumulator.summary"),
            _METRICS_TESTS, max_mutants=10, ops=ALL_OPS),

@@ -58,6 +58,56 @@ def sparc(speed: np.ndarray, fs_hz: float, fc_hz: float = 10.0, amp_th: float = 
  _NSTAT) = range(16)
 
 
+@njit(cache=True, nogil=True)
+def _add_row_stats(log, k, m, tol, out):
+    """Row ``k``'s terms of :func:`block_stats`, added into ``out``; returns ‖f_h‖² (the
+    safety events of :func:`block_summary` reuse it)."""
+    # column offsets from the one log declaration (core/layout.py): 1 (t) + block·m
+    ox, oxd, odes = 1 + _B.x * m, 1 + _B.xdot * m, 1 + _B.x_des * m
+    ofh = 1 + _B.f_h * m
+    ofc, ofe, og = 1 + _B.F_cmd * m, 1 + _B.F_eff * m, 1 + _B.G_model * m
+    e2 = 0.0
+    ph = 0.0
+    pr = 0.0
+    fh2 = 0.0
+    fr2 = 0.0
+    dc2 = 0.0
+    fc2 = 0.0
+    pa = 0.0
+    fa2 = 0.0
+    for i in range(m):
+        d = log[k, odes + i] - log[k, ox + i]
+        e2 += d * d
+        v = log[k, oxd + i]
+        ph += log[k, ofh + i] * v
+        pr += log[k, ofe + i] * v
+        fh2 += log[k, ofh + i] ** 2
+        fr2 += log[k, ofe + i] ** 2
+        dc2 += (log[k, ofc + i] - log[k, ofe + i]) ** 2
+        fc2 += log[k, ofc + i] ** 2
+        fa = log[k, ofe + i] - log[k, og + i]
+        pa += fa * v
+        fa2 += fa * fa
+    e = np.sqrt(e2)
+    out[_N] += 1.0
+    out[_SQE] += e2
+    out[_MAXE] = max(out[_MAXE], e)
+    out[_PH] += ph
+    out[_PHP] += max(ph, 0.0)
+    out[_PR] += pr
+    out[_PRP] += max(pr, 0.0)
+    if np.sqrt(dc2) > 1e-6 * (1.0 + np.sqrt(fc2)):
+        out[_NSAT] += 1.0
+    out[_MAXFH] = max(out[_MAXFH], np.sqrt(fh2))
+    out[_MAXFR] = max(out[_MAXFR], np.sqrt(fr2))
+    out[_SUMFR] += np.sqrt(fr2)
+    out[_OVER] += max(e - tol, 0.0)
+    out[_PA] += pa
+    out[_PAP] += max(pa, 0.0)
+    out[_SUMFA] += np.sqrt(fa2)
+    return fh2
+
+
 @njit(cache=True)
 def block_stats(log, m, tol):
     """One pass over a log block (columns as in LogLayout): sums, maxima and counts.
@@ -67,50 +117,8 @@ def block_stats(log, m, tol):
     robot's assistive power (F_eff − Ĝ)ᵀẋ and force ‖F_eff − Ĝ‖ (gravity support left out).
     """
     out = np.zeros(_NSTAT)
-    # column offsets from the one log declaration (core/layout.py): 1 (t) + block·m
-    ox, oxd, odes = 1 + _B.x * m, 1 + _B.xdot * m, 1 + _B.x_des * m
-    ofh = 1 + _B.f_h * m
-    ofc, ofe, og = 1 + _B.F_cmd * m, 1 + _B.F_eff * m, 1 + _B.G_model * m
     for k in range(log.shape[0]):
-        e2 = 0.0
-        ph = 0.0
-        pr = 0.0
-        fh2 = 0.0
-        fr2 = 0.0
-        dc2 = 0.0
-        fc2 = 0.0
-        pa = 0.0
-        fa2 = 0.0
-        for i in range(m):
-            d = log[k, odes + i] - log[k, ox + i]
-            e2 += d * d
-            v = log[k, oxd + i]
-            ph += log[k, ofh + i] * v
-            pr += log[k, ofe + i] * v
-            fh2 += log[k, ofh + i] ** 2
-            fr2 += log[k, ofe + i] ** 2
-            dc2 += (log[k, ofc + i] - log[k, ofe + i]) ** 2
-            fc2 += log[k, ofc + i] ** 2
-            fa = log[k, ofe + i] - log[k, og + i]
-            pa += fa * v
-            fa2 += fa * fa
-        e = np.sqrt(e2)
-        out[_N] += 1.0
-        out[_SQE] += e2
-        out[_MAXE] = max(out[_MAXE], e)
-        out[_PH] += ph
-        out[_PHP] += max(ph, 0.0)
-        out[_PR] += pr
-        out[_PRP] += max(pr, 0.0)
-        if np.sqrt(dc2) > 1e-6 * (1.0 + np.sqrt(fc2)):
-            out[_NSAT] += 1.0
-        out[_MAXFH] = max(out[_MAXFH], np.sqrt(fh2))
-        out[_MAXFR] = max(out[_MAXFR], np.sqrt(fr2))
-        out[_SUMFR] += np.sqrt(fr2)
-        out[_OVER] += max(e - tol, 0.0)
-        out[_PA] += pa
-        out[_PAP] += max(pa, 0.0)
-        out[_SUMFA] += np.sqrt(fa2)
+        _add_row_stats(log, k, m, tol, out)
     return out
 
 
@@ -217,9 +225,7 @@ def block_summary(log, roles, cdiag0, pdiag0, assist, lo, span, out, speed, work
     tol = roles[_R_TOL]
     for j in range(out.shape[0]):
         out[j] = 0.0
-    ox, oxd, odes = 1 + _B.x * m, 1 + _B.xdot * m, 1 + _B.x_des * m
-    ofh = 1 + _B.f_h * m
-    ofc, ofe, og = 1 + _B.F_cmd * m, 1 + _B.F_eff * m, 1 + _B.G_model * m
+    oxd, ofc = 1 + _B.xdot * m, 1 + _B.F_cmd * m
     c_safe = int(roles[_R_SAFETY_COL])
     c_stiff = int(roles[_R_STIFF_COL])
     f_lim = roles[_R_FORCE_LIMIT]
@@ -228,45 +234,7 @@ def block_summary(log, roles, cdiag0, pdiag0, assist, lo, span, out, speed, work
     n = log.shape[0]
     n_safe = 0
     for k in range(n):
-        e2 = 0.0
-        ph = 0.0
-        pr = 0.0
-        fh2 = 0.0
-        fr2 = 0.0
-        dc2 = 0.0
-        fc2 = 0.0
-        pa = 0.0
-        fa2 = 0.0
-        for i in range(m):
-            d = log[k, odes + i] - log[k, ox + i]
-            e2 += d * d
-            v = log[k, oxd + i]
-            ph += log[k, ofh + i] * v
-            pr += log[k, ofe + i] * v
-            fh2 += log[k, ofh + i] ** 2
-            fr2 += log[k, ofe + i] ** 2
-            dc2 += (log[k, ofc + i] - log[k, ofe + i]) ** 2
-            fc2 += log[k, ofc + i] ** 2
-            fa = log[k, ofe + i] - log[k, og + i]
-            pa += fa * v
-            fa2 += fa * fa
-        e = np.sqrt(e2)
-        out[_N] += 1.0
-        out[_SQE] += e2
-        out[_MAXE] = max(out[_MAXE], e)
-        out[_PH] += ph
-        out[_PHP] += max(ph, 0.0)
-        out[_PR] += pr
-        out[_PRP] += max(pr, 0.0)
-        if np.sqrt(dc2) > 1e-6 * (1.0 + np.sqrt(fc2)):
-            out[_NSAT] += 1.0
-        out[_MAXFH] = max(out[_MAXFH], np.sqrt(fh2))
-        out[_MAXFR] = max(out[_MAXFR], np.sqrt(fr2))
-        out[_SUMFR] += np.sqrt(fr2)
-        out[_OVER] += max(e - tol, 0.0)
-        out[_PA] += pa
-        out[_PAP] += max(pa, 0.0)
-        out[_SUMFA] += np.sqrt(fa2)
+        fh2 = _add_row_stats(log, k, m, tol, out)
         # the safety events of safety_event_steps (its norms: the sums of squares in order)
         flag = c_safe >= 0 and log[k, cdiag0 + c_safe] > 0.5
         if f_lim < np.inf:
