@@ -28,6 +28,8 @@ import numpy as np
 
 from rehab_envs.config import setting
 
+from .program_search import FEATURE_NAMES
+
 
 # ------------------------------------------------------------------- hyperparameters
 @dataclass(frozen=True)
@@ -125,6 +127,29 @@ class TD3Config(OffPolicyConfig):
     """Std of the Gaussian exploration noise (action units, range [-1, 1])."""
 
 
+@dataclass(frozen=True)
+class ARSConfig:
+    """ARS for program envs (:mod:`agents.program_search`: a linear policy on named
+    features of the program observation, augmented random search with common random
+    numbers within an update). Programs per update: 2 x ``n_directions`` x
+    ``patients_per_update``."""
+
+    features: list[str] = setting(lambda: ["bias", "log_e0", "progress"], factory=True,
+                                  choices=FEATURE_NAMES)
+    """The policy's inputs (:data:`agents.program_search.FEATURES`); one weight each."""
+    n_directions: int = setting(2, ge=1, le=64)
+    """Random directions per update (N; each scored at +nu and -nu)."""
+    top_directions: int = setting(2, ge=1, le=64)
+    """Directions that step (b <= N: those with the best max(r+, r-))."""
+    patients_per_update: int = setting(8, ge=1, le=1000)
+    """Training patients (with their noise seeds) every candidate of an update runs: the
+    common random numbers (M)."""
+    step_size: float = setting(0.3, gt=0.0, le=10.0)
+    """alpha: the step is alpha / (b sigma_R) sum (r+ - r-) delta (weight units)."""
+    exploration_std: float = setting(0.3, gt=0.0, le=10.0)
+    """nu: the perturbation of the weights (the features are O(1), the action in [-1, 1])."""
+
+
 # --------------------------------------------------------------------------- builders
 def sb3_arguments(section, *, skip: tuple[str, ...] = ()) -> dict[str, Any]:
     """The fields of a hyperparameter section as constructor keyword arguments (their
@@ -195,6 +220,20 @@ class Algorithm:
     """``(section, env)`` -> the constructor's other keyword arguments."""
     policy: str = "MlpPolicy"
     """SB3 policy name."""
+    trainer: str | None = None
+    """A learner that is not an SB3 algorithm: ``"module:function"`` training a run,
+    ``(cfg, run_dir, resume, prog) -> exit status``; it writes its own model files and
+    ``loader`` reads them (``None``: SB3's ``learn`` under :func:`agents.train.train`)."""
+    loader: str | None = None
+    """With ``trainer``: ``"module:function"`` ``(run_dir, cfg, env, which) -> (policy,
+    model path)`` (:func:`agents.factory.load_policy` calls it)."""
+    programs_only: bool = False
+    """The learner trains program envs only (one step = one session)."""
+
+    def load(self, what: str):
+        """The ``trainer`` or ``loader`` function."""
+        module, _, fn = getattr(self, what).partition(":")
+        return getattr(importlib.import_module(module), fn)
 
     def load_class(self):
         """The algorithm class (``ValueError`` naming the package if it is missing)."""
@@ -206,6 +245,9 @@ class Algorithm:
                              f"cannot be imported ({e}); pip install it") from None
 
     def first_update_at(self, section, n_envs: int) -> int:
+        if self.trainer is not None:
+            raise ValueError(f"{self.name} is not an SB3 algorithm (it has no updates in "
+                             f"env steps)")
         """Timesteps at the end of the first update: PPO's first rollout of ``n_steps *
         n_envs``; an off-policy algorithm's first gradient step, after ``learning_starts``."""
         if self.on_policy:
@@ -214,6 +256,15 @@ class Algorithm:
 
     def check(self, section, n_envs: int, where: str) -> None:
         """Checks that involve the training run (``ValueError`` naming the key)."""
+        if self.name == "ars" and section.top_directions > section.n_directions:
+            raise ValueError(f"{where}: ars.top_directions must be <= ars.n_directions "
+                             f"({section.n_directions}), got {section.top_directions}")
+        if self.name == "ars" and len(set(section.features)) != len(section.features):
+            raise ValueError(f"{where}: ars.features must not repeat a feature, got "
+                             f"{list(section.features)}")
+        if self.name == "ars" and not section.features:
+            raise ValueError(f"{where}: ars.features must name at least one feature; "
+                             f"allowed: {list(FEATURE_NAMES)}")
         if self.on_policy:
             rollout = section.n_steps * n_envs
             if section.batch_size > rollout:
@@ -231,6 +282,10 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("recurrent_ppo", "sb3_contrib:RecurrentPPO", RecurrentPPOConfig, on_policy=True,
               policy_kwargs=_recurrent_ppo_policy_kwargs, arguments=_recurrent_ppo_arguments,
               policy="MlpLstmPolicy"),
+    Algorithm("ars", "agents.program_search:ARS", ARSConfig, on_policy=False,
+              policy_kwargs=lambda a: {}, arguments=lambda a, env: {}, policy="linear",
+              trainer="agents.program_search:train_run",
+              loader="agents.program_search:load_policy", programs_only=True),
 )}
 """Every algorithm ``train.algo`` may name, in config-section order."""
 

@@ -155,6 +155,17 @@ def _cross_checks(cfg, where: str):
                          f"c > 0, got {law!r}")
     for a in ALGORITHMS.values():
         a.check(getattr(cfg, a.name), cfg.train.n_envs, where)
+    row = ALGORITHMS[cfg.train.algo]
+    if row.programs_only:
+        from rehab_envs.programs.registry import PROGRAMS, is_program_id
+        if not is_program_id(cfg.env.id):
+            raise ValueError(f"{where}: train.algo {row.name} trains program envs only (one "
+                             f"step = one session); env.id {cfg.env.id} is not one; allowed: "
+                             f"{sorted(PROGRAMS)}")
+        if cfg.algo_config().patients_per_update > cfg.train.train_patients:
+            raise ValueError(f"{where}: ars.patients_per_update must be <= "
+                             f"train.train_patients ({cfg.train.train_patients}), got "
+                             f"{cfg.algo_config().patients_per_update}")
     return cfg
 
 

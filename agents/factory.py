@@ -351,6 +351,9 @@ def load_policy(run_dir: Path, cfg: Config, env: gym.Env, which: str | None = No
     spaces and ``env``'s.
     """
     run_dir = Path(run_dir)
+    row = algorithm(cfg.train.algo)
+    if row.loader is not None:              # a learner with its own model files (ars)
+        return row.load("loader")(run_dir, cfg, env, which)
     order = [which] if which else ["best", "final"]
     for kind in order:
         if kind not in MODEL_FILES:

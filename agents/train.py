@@ -515,6 +515,34 @@ def _write_final(cfg, run_dir, model, wall_total, wall, start_steps):
         indent=2) + "\n")
 
 
+def check_env(cfg) -> None:
+    """One reset and step of the configured env (errors a reset or step finds), before
+    the run directory is written: what :func:`build_envs` does for a learner that builds
+    its own envs."""
+    try:
+        env = factory.make_env(cfg)
+        try:
+            env.reset(seed=cfg.train.seed,
+                      options={"patient_seed": factory.patient_seeds("train", 1)[0]})
+            env.step(np.zeros(env.action_space.shape, env.action_space.dtype))
+        finally:
+            env.close()
+    except (ValueError, TypeError, KeyError) as e:
+        raise ValueError(f"cannot build {cfg.env.id} from the config: {e}") from None
+
+
+def _train_other(cfg, run_dir: Path, resume: bool, prog: str | None) -> int:
+    """A learner of the table that is not SB3 (its row's ``trainer``, e.g. ``ars``)."""
+    if cfg.train.action_mode != "absolute":
+        raise ValueError(f"train.algo {cfg.train.algo} acts on the env's own action: set "
+                         f"train.action_mode: absolute (a residual is env.kwargs.residual "
+                         f"of a program env), got {cfg.train.action_mode}")
+    check_env(cfg)
+    record_invocation(cfg, run_dir)
+    return algorithm(cfg.train.algo).load("trainer")(cfg, run_dir, resume=resume,
+                                                     prog=prog or "rehab-train")
+
+
 def main(argv=None, prog: str | None = None) -> int:
     """The command line (``rehab-train``; ``prog``: the name in help and messages)."""
     args = parse_args(argv, prog)
@@ -524,10 +552,14 @@ def main(argv=None, prog: str | None = None) -> int:
         # everything is checked and the envs are built before anything is written
         if args.resume is not None:
             cfg, run_dir = prepare_resume(args)
+            if algorithm(cfg.train.algo).trainer is not None:
+                return _train_other(cfg, run_dir, True, prog)
             envs = build_envs(cfg)
             resume = load_resume_point(cfg, run_dir, envs[0])
         else:
             cfg, run_dir = prepare_new_run(args)
+            if algorithm(cfg.train.algo).trainer is not None:
+                return _train_other(cfg, run_dir, False, prog)
             cfg, law = resolve_residual_law(cfg)
             envs = build_envs(cfg)
             resume = None

@@ -1,27 +1,27 @@
 # Therapy program over RRRAAN-v0 (3-DOF arm, Chen's AAN), 5-s trials (a third of the circle).
 # One episode = one patient's course of 6 sessions; one step = one session (2 practice
-# trials at the chosen help level, then an unassisted probe); the action is the session's
-# help level, the reward the probe's improvement relative to the baseline probe
-# (docs/programs.md). Every key is documented in rehab_envs/config.py and agents/config.py.
+# trials, then an unassisted probe); the reward is the probe's improvement relative to
+# the baseline probe (docs/programs.md). Every key is documented in rehab_envs/config.py
+# and agents/config.py.
 #
-# What was chosen and why:
-# - env.kwargs are ProgramSpec fields (sessions, trials, trial_s, history, ...) overriding
-#   the registered program; {} = the registered settings. action_period_s/dt_s/task are
-#   the base env's and are not used by a program.
-# - env.kwargs.residual (issue 19, second round): the action is a correction
-#   delta = 0.3 * a to greedy AAN (f = 0.97, c = 0.3: the best non-oracle baseline of the headroom
-#   table, fitted on the train cohort), added to the law's help every 0.1-s period of the
-#   practice trials. A zero action *is* greedy AAN (tests/test_programs_residual.py) and
-#   PPO's initial mean is ~0, so learning starts at the strongest baseline instead of at
-#   h = 0.5 (the first round's policies were worse than it: docs/programs.md).
-# - budget: 1800 steps (300 programs) per seed, 3 seeds: what fit this session's
-#   two shared cores (results over seeds: docs/programs.md).
-# - train.vec_env dummy, action_mode absolute: a program env has no native vector env and
-#   its action is a level, not a change.
-# - cost: one program costs ~1 s of one core (benchmarks/bench_programs.py), so 6000
-#   steps (1000 programs) are ~17-25 min of training on one core of this machine, under
-#   the 30-minute goal; n_steps 24 x 2 envs = 8 programs per PPO update.
-# - gamma 1.0: the return is the course's total gain (6 steps), nothing to discount.
+# What was chosen and why (issue 19, third round; numbers in docs/programs.md):
+# - env.kwargs are ProgramSpec fields overriding the registered program. residual:
+#   the action is a correction delta = 0.3 * a to greedy AAN (f = 0.97, c = 0.3), added
+#   to the law's help every 0.1-s period of the practice trials: the best non-oracle
+#   baseline on the 24 held-out patients (mean return 0.0859; the oracle 0.0895).
+# - train.algo ars (agents/program_search.py): a linear policy on [1, log2 e_0, progress],
+#   zero at the start (= the residual's baseline, bitwise), fitted by random search whose
+#   2 x 2 candidates of an update all run the same 8 training patients and noise seeds
+#   (common random numbers): 32 programs = 192 sessions per update. The ppo section is
+#   round 2's learner (--set train.algo=ppo), kept for the comparison.
+# - budget: train.timesteps are training sessions; 3840 = 20 updates = 640 programs
+#   (~0.6 CPU s each here) + 16 validation programs per evaluation.
+# - validation: 16 `val` patients at the start (the untrained policy, the baseline,
+#   competes for the best model) and every 5 updates; select.margin_per_step 0:
+#   the validation patients and noise are the same at every evaluation (paired), so the
+#   higher mean wins.
+# - train.vec_env dummy, action_mode absolute: a program env has no native vector env; its
+#   action is the env's own (the residual's correction), not a change.
 # - evaluate: episodes = held-out patients (test cohort), search_patients = training
 #   patients the baselines are fitted on; the oracle searches 9 schedules per patient.
 env:
@@ -32,30 +32,42 @@ env:
   action_period_s: 0.1     # not used by a program (one action = one session)
   dt_s: 0.001              # not used by a program (the base env's 1 kHz step)
   reward_weights: {}
-  kwargs: {residual: {law: {f: 0.97, c: 0.3}, scale: 0.3}}   # residual on greedy AAN (below)
+  kwargs: {residual: {law: {f: 0.97, c: 0.3}, scale: 0.3}}   # the residual (above)
 
 train:
-  algo: ppo
-  timesteps: 1800
+  algo: ars
+  timesteps: 3840
   seed: 0
-  n_envs: 2
+  n_envs: 2                # ppo only
   vec_env: dummy
   vec_threads: 1
   torch_threads: 1
-  normalize_obs: true
-  normalize_reward: true
-  checkpoint_freq: 600
-  eval_freq: 600
-  eval_episodes: 4
+  normalize_obs: true      # ppo only (the ars features are fixed transforms)
+  normalize_reward: true   # ppo only
+  checkpoint_freq: 192     # every update (an ars checkpoint is a few hundred bytes)
+  eval_freq: 960
+  eval_episodes: 16        # validation patients (val cohort)
   train_patients: 1000
   progress_bar: false
   action_mode: absolute
   delta_rate_per_s: 1.0    # not used (absolute actions)
-  eval_at_start: false      # the default: the untrained policy does not compete for the best model
-  residual_scale: 0.5       # not used (absolute actions)
-  residual_law: null        # not used (absolute actions)
-  obs_history: 0            # not used: the program observation already holds the last 4 sessions
+  eval_at_start: true      # the untrained policy (the residual's baseline) competes for the best model
+  residual_scale: 0.5      # not used (absolute actions)
+  residual_law: null       # not used (absolute actions)
+  obs_history: 0           # not used: the program observation already holds the last 4 sessions
 
+select:
+  margin_per_step: 0.0     # paired validation: the higher mean wins (above)
+
+ars:
+  features: [bias, log_e0, progress]
+  n_directions: 2
+  top_directions: 2
+  patients_per_update: 8   # common random numbers: every candidate of an update runs these
+  step_size: 0.3
+  exploration_std: 0.3
+
+# round 2's learner (train.algo: ppo), kept for the comparison
 ppo:
   learning_rate: 0.0003
   n_steps: 24              # x 2 envs = 48 sessions = 8 programs per update

@@ -58,7 +58,10 @@ def test_the_run_config_has_one_section_per_algorithm_of_the_table():
     assert list(_sections()) == ["env", "train", "select", *ALGORITHMS, "evaluate"]
     for name, row in ALGORITHMS.items():
         assert isinstance(getattr(Config(), name), row.config)
-        assert with_overrides(Config(), {"train.algo": name}).algo_config() == row.config()
+        over = {"train.algo": name}
+        if row.programs_only:           # ars: a program learner refuses a single-episode env
+            over["env.id"] = "RRRAANProgram-v0"
+        assert with_overrides(Config(), over).algo_config() == row.config()
     assert typing.get_type_hints(type(Config().train))["algo"] is str
     assert dataclasses.fields(type(Config().train))[0].metadata["choices"] == tuple(ALGORITHMS)
 
@@ -100,7 +103,7 @@ def test_unknown_keys_are_errors(tmp_path):
     ({"train": {"timesteps": "many"}}, r"train\.timesteps must be an integer, got 'many'"),
     ({"train": {"timesteps": 1.5}}, r"train\.timesteps must be an integer"),
     ({"train": {"normalize_obs": 1}}, r"train\.normalize_obs must be true or false"),
-    ({"train": {"algo": "dqn"}}, r"train\.algo must be one of \['ppo', 'sac', 'td3', 'recurrent_ppo'\], got 'dqn'"),
+    ({"train": {"algo": "dqn"}}, r"train\.algo must be one of \['ppo', 'sac', 'td3', 'recurrent_ppo', 'ars'\], got 'dqn'"),
     ({"env": {"backend": "bullet"}}, r"env\.backend must be one of \['analytic', 'mujoco'\]"),
     ({"env": {"id": "FiveBarXY-v0"}}, r"env\.id must be one of \[.*FiveBarCT-v0"),
     ({"env": {"dt_s": float("nan")}}, r"env\.dt_s must be finite"),

@@ -36,8 +36,9 @@ def test_program_config_builds_dummy_envs_and_refuses_native_or_delta():
 
 def test_train_and_evaluate_a_program_run(tmp_path, capsys):
     run = tmp_path / "run"
-    assert train.main(["--env", "RRRAANProgram-v0", "--timesteps", "16", "--out", str(run),
-                       *SMALL]) == 0
+    # PPO (round 2's learner; the shipped config trains ars: tests/test_program_learner.py)
+    assert train.main(["--env", "RRRAANProgram-v0", "--algo", "ppo", "--timesteps", "16",
+                       "--out", str(run), *SMALL]) == 0
     assert (run / "final_model.zip").is_file()
     out = tmp_path / "eval"
     assert evaluate.main(["--run", str(run), "--out", str(out), "--episodes", "2",
