@@ -141,10 +141,10 @@ class ARSConfig:
     """Random directions per update (N; each scored at +nu and -nu)."""
     top_directions: int = setting(2, ge=1, le=64)
     """Directions that step (b <= N: those with the best max(r+, r-))."""
-    patients_per_update: int = setting(8, ge=1, le=1000)
+    patients_per_update: int = setting(16, ge=1, le=1000)
     """Training patients (with their noise seeds) every candidate of an update runs: the
     common random numbers (M)."""
-    step_size: float = setting(0.3, gt=0.0, le=10.0)
+    step_size: float = setting(0.2, gt=0.0, le=10.0)
     """alpha: the step is alpha / (b sigma_R) sum (r+ - r-) delta (weight units)."""
     exploration_std: float = setting(0.3, gt=0.0, le=10.0)
     """nu: the perturbation of the weights (the features are O(1), the action in [-1, 1])."""

@@ -11,13 +11,13 @@
 #   baseline on the 24 held-out patients (mean return 0.1076; the oracle 0.1163).
 # - train.algo ars (agents/program_search.py): a linear policy on [1, log2 e_0, progress],
 #   zero at the start (= the residual's baseline, bitwise), fitted by random search whose
-#   2 x 2 candidates of an update all run the same 8 training patients and noise seeds
-#   (common random numbers): 32 programs = 192 sessions per update. The ppo section is
+#   2 x 2 candidates of an update all run the same 16 training patients and noise seeds
+#   (common random numbers): 64 programs = 384 sessions per update. The ppo section is
 #   round 2's learner (--set train.algo=ppo), kept for the comparison.
-# - budget: train.timesteps are training sessions; 3840 = 20 updates = 640 programs
-#   (~0.9 CPU s each here) + 16 validation programs per evaluation.
+# - budget: train.timesteps are training sessions; 6144 = 16 updates = 1024 programs
+#   (0.60 CPU s each here) + 16 validation programs per evaluation: ~650 CPU s.
 # - validation: 16 `val` patients at the start (the untrained policy, the baseline,
-#   competes for the best model) and every 5 updates; select.margin_per_step 0:
+#   competes for the best model) and every 4 updates; select.margin_per_step 0:
 #   the validation patients and noise are the same at every evaluation (paired), so the
 #   higher mean wins.
 # - train.vec_env dummy, action_mode absolute: a program env has no native vector env; its
@@ -36,7 +36,7 @@ env:
 
 train:
   algo: ars
-  timesteps: 3840
+  timesteps: 6144
   seed: 0
   n_envs: 2                # ppo only
   vec_env: dummy
@@ -44,8 +44,8 @@ train:
   torch_threads: 1
   normalize_obs: true      # ppo only (the ars features are fixed transforms)
   normalize_reward: true   # ppo only
-  checkpoint_freq: 192     # every update (an ars checkpoint is a few hundred bytes)
-  eval_freq: 960
+  checkpoint_freq: 384     # every update (an ars checkpoint is a few hundred bytes)
+  eval_freq: 1536
   eval_episodes: 16        # validation patients (val cohort)
   train_patients: 1000
   progress_bar: false
@@ -63,8 +63,8 @@ ars:
   features: [bias, log_e0, progress]
   n_directions: 2
   top_directions: 2
-  patients_per_update: 8   # common random numbers: every candidate of an update runs these
-  step_size: 0.3
+  patients_per_update: 16  # common random numbers: every candidate of an update runs these
+  step_size: 0.2
   exploration_std: 0.3
 
 # round 2's learner (train.algo: ppo), kept for the comparison
