@@ -64,7 +64,7 @@ ppo:
   activation: tanh
 
 evaluate:
-  episodes: 8              # held-out patients (test cohort)
+  episodes: 24             # held-out patients (test cohort): what resolves a Δ of ~0.004 (docs/programs.md)
   search_patients: 4       # training patients the program baselines are fitted on
   # the program evaluation (rehab_envs/programs/evaluation.py) uses its own grids; these
   # keys of the single-episode evaluation are not used for a program

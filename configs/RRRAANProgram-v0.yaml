@@ -14,10 +14,10 @@
 #   2 x 2 candidates of an update all run the same 16 training patients and noise seeds
 #   (common random numbers): 64 programs = 384 sessions per update. The ppo section is
 #   round 2's learner (--set train.algo=ppo), kept for the comparison.
-# - budget: train.timesteps are training sessions; 11520 = 30 updates = 1920 programs
-#   (0.21 CPU s each here) + 16 validation programs per evaluation: ~430 CPU s.
+# - budget: train.timesteps are training sessions; 6144 = 16 updates = 1024 programs
+#   (0.21 CPU s each here) + 16 validation programs per evaluation: ~230 CPU s.
 # - validation: 16 `val` patients at the start (the untrained policy, the baseline,
-#   competes for the best model) and every 5 updates; select.margin_per_step 0:
+#   competes for the best model) and every 4 updates; select.margin_per_step 0:
 #   the validation patients and noise are the same at every evaluation (paired), so the
 #   higher mean wins.
 # - train.vec_env dummy, action_mode absolute: a program env has no native vector env; its
@@ -36,7 +36,7 @@ env:
 
 train:
   algo: ars
-  timesteps: 11520
+  timesteps: 6144
   seed: 0
   n_envs: 2                # ppo only
   vec_env: dummy
@@ -45,7 +45,7 @@ train:
   normalize_obs: true      # ppo only (the ars features are fixed transforms)
   normalize_reward: true   # ppo only
   checkpoint_freq: 384     # every update (an ars checkpoint is a few hundred bytes)
-  eval_freq: 1920
+  eval_freq: 1536
   eval_episodes: 16        # validation patients (val cohort)
   train_patients: 1000
   progress_bar: false

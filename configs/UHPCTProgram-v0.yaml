@@ -14,8 +14,8 @@
 #   2 x 2 candidates of an update all run the same 16 training patients and noise seeds
 #   (common random numbers): 64 programs = 384 sessions per update. The ppo section is
 #   round 2's learner (--set train.algo=ppo), kept for the comparison.
-# - budget: train.timesteps are training sessions; 6144 = 16 updates = 1024 programs
-#   (0.60 CPU s each here) + 16 validation programs per evaluation: ~650 CPU s.
+# - budget: train.timesteps are training sessions; 3072 = 8 updates = 512 programs
+#   (0.60 CPU s each here) + 16 validation programs per evaluation: ~340 CPU s.
 # - validation: 16 `val` patients at the start (the untrained policy, the baseline,
 #   competes for the best model) and every 4 updates; select.margin_per_step 0:
 #   the validation patients and noise are the same at every evaluation (paired), so the
@@ -36,7 +36,7 @@ env:
 
 train:
   algo: ars
-  timesteps: 6144
+  timesteps: 3072
   seed: 0
   n_envs: 2                # ppo only
   vec_env: dummy

@@ -50,6 +50,21 @@ def test_zero_action_is_the_greedy_aan_baseline_bitwise():
     assert np.mean(down.helps) < np.mean(a.helps)
 
 
+def test_zero_action_is_the_clinical_fade_bitwise_and_a_correction_shifts_every_session():
+    plain = make_program("RRRAANProgram-v0", **SMALL)
+    res = make_program("RRRAANProgram-v0", **SMALL,
+                       residual={"fade": {"a": 0.4, "b": 0.0}, "scale": 0.2})
+    a = B.run_course(plain, B.LinearFade(0.4), 4)
+    b = B.run_course(res, Fixed(0.0), 4)
+    assert (a.probes_pu, a.rewards, a.helps) == (b.probes_pu, b.rewards, b.helps)
+    np.testing.assert_allclose(B.run_course(res, Fixed(0.5), 4).helps, [0.5, 0.3, 0.1],
+                               atol=1e-6)
+    with pytest.raises(ValueError, match="residual fade must be"):
+        make_program("RRRAANProgram-v0", residual={"fade": {"a": 0.4}, "scale": 0.2})
+    with pytest.raises(ValueError, match="residual fade b must be in"):
+        make_program("RRRAANProgram-v0", residual={"fade": {"a": 0.4, "b": 2}, "scale": 0.2})
+
+
 def test_zero_action_is_the_constant_baseline_bitwise_and_the_offset_is_clipped():
     plain = make_program("RRRAANProgram-v0", **SMALL)
     res = make_program("RRRAANProgram-v0", **SMALL, residual={"help": 0.2, "scale": 0.3})

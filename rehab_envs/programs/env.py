@@ -22,7 +22,7 @@ probe**. One :meth:`ProgramEnv.step` is one session:
 | action (Box(-1, 1, (1,))) | meaning |
 |---|---|
 | a | help level h ∈ [0, 1] in the controller's more-help direction, every assistance parameter at once: h = (a + 1)/2 (``action_map="linear"``) or ((a + 1)/2)² (``"square"``, for controllers whose effective range is their low end) |
-| a, with ``residual`` | a bounded correction δ = scale · a to a baseline (``residual={"help": h0, "scale": s}``: h = clip(h0 + δ, 0, 1); ``residual={"law": {"f": f, "c": c}, "scale": s}``: every practice trial run by the greedy-AAN law from the least help, the help applied each period clip(u + δ, 0, 1), u the law's own level). a = 0 *is* that baseline (bitwise: ``tests/test_programs_residual.py``) |
+| a, with ``residual`` | a bounded correction δ = scale · a to a baseline (``residual={"help": h0, "scale": s}``: h = clip(h0 + δ, 0, 1); ``residual={"fade": {"a": a, "b": b}, "scale": s}``: h_k = clip(a + (b − a) k/(S − 1) + δ, 0, 1), the clinical fade; ``residual={"law": {"f": f, "c": c}, "scale": s}``: every practice trial run by the greedy-AAN law from the least help, the help applied each period clip(u + δ, 0, 1), u the law's own level). a = 0 *is* that baseline (bitwise: ``tests/test_programs_residual.py``) |
 
 Observation (float32): ``[baseline probe error (pu), progress k/S]`` then, for each of the
 last ``history`` sessions, most recent first (zeros before the first session),
@@ -133,14 +133,16 @@ class ProgramSpec:
 
 
 def checked_residual(res: dict | None) -> dict | None:
-    """Validate a ``residual`` setting: None, ``{"help": h0, "scale": s}`` (h0 in [0, 1])
-    or ``{"law": {"f": f, "c": c}, "scale": s}`` (the greedy-AAN law's forgetting factor in
+    """Validate a ``residual`` setting: None, ``{"help": h0, "scale": s}`` (h0 in [0, 1]),
+    ``{"fade": {"a": a, "b": b}, "scale": s}`` (the fade's ends in [0, 1]) or ``{"law": {"f": f, "c": c}, "scale": s}`` (the greedy-AAN law's forgetting factor in
     (0, 1] and gain > 0; its tolerance is the base env's); ``scale`` in (0, 1] (help units
     per unit of action)."""
     if res is None:
         return None
-    allowed = "{'help': h0, 'scale': s} or {'law': {'f': f, 'c': c}, 'scale': s}"
-    if not isinstance(res, dict) or set(res) not in ({"help", "scale"}, {"law", "scale"}):
+    allowed = ("{'help': h0, 'scale': s}, {'fade': {'a': a, 'b': b}, 'scale': s} or "
+               "{'law': {'f': f, 'c': c}, 'scale': s}")
+    if not isinstance(res, dict) or set(res) not in ({"help", "scale"}, {"fade", "scale"},
+                                                     {"law", "scale"}):
         raise ValueError(f"program residual must be None, {allowed}; got {res!r}")
     finite_number("program residual scale", res["scale"], gt=0.0)
     if res["scale"] > 1.0:
@@ -149,6 +151,15 @@ def checked_residual(res: dict | None) -> dict | None:
         finite_number("program residual help", res["help"], ge=0.0)
         if res["help"] > 1.0:
             raise ValueError(f"program residual help must be in [0, 1], got {res['help']!r}")
+    elif "fade" in res:
+        fade = res["fade"]
+        if not isinstance(fade, dict) or set(fade) != {"a", "b"}:
+            raise ValueError(f"program residual fade must be {{'a': a, 'b': b}}, got {fade!r}")
+        for k in ("a", "b"):
+            finite_number(f"program residual fade {k}", fade[k], ge=0.0)
+            if fade[k] > 1.0:
+                raise ValueError(f"program residual fade {k} must be in [0, 1], got "
+                                 f"{fade[k]!r}")
     else:
         law = res["law"]
         if not isinstance(law, dict) or set(law) != {"f", "c"}:
@@ -326,6 +337,10 @@ class ProgramEnv(gym.Env):
         delta = float(res["scale"]) * min(max(float(a[0]), -1.0), 1.0)
         if "help" in res:
             return self._session(min(max(float(res["help"]) + delta, 0.0), 1.0), None)
+        if "fade" in res:   # the clinical fade's level (baselines.LinearFade) + delta
+            fa, fb, n = float(res["fade"]["a"]), float(res["fade"]["b"]), self.program.sessions
+            h0 = fa if n == 1 else fa + (fb - fa) * self._k / (n - 1)
+            return self._session(min(max(h0 + delta, 0.0), 1.0), None)
         return self._session(min(max(delta, 0.0), 1.0), self._offset_law(delta))
 
     def step_help(self, h: float):
