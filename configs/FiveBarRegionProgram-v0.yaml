@@ -1,19 +1,28 @@
-# Therapy program over FiveBarRegion-v0 (five-bar, region controller), the line in 10 s.
+# Therapy program over FiveBarRegion-v0 (five-bar + arm, region controller), the line in 10 s.
 # One episode = one patient's course of 6 sessions; one step = one session (2 practice
-# trials at the chosen help level, then an unassisted probe); the action is the session's
-# help level, the reward the probe's improvement relative to the baseline probe
-# (docs/programs.md). Every key is documented in rehab_envs/config.py and agents/config.py.
+# trials, then an unassisted probe); the reward is the probe's improvement relative to
+# the baseline probe (docs/programs.md). Every key is documented in rehab_envs/config.py
+# and agents/config.py.
 #
-# What was chosen and why:
-# - env.kwargs are ProgramSpec fields (sessions, trials, trial_s, history, ...) overriding
-#   the registered program; {} = the registered settings. action_period_s/dt_s/task are
-#   the base env's and are not used by a program.
-# - train.vec_env dummy, action_mode absolute: a program env has no native vector env and
-#   its action is a level, not a change.
-# - budget: one program costs ~1 s of one core (benchmarks/bench_programs.py), so 6000
-#   steps (1000 programs) are ~17-25 min of training on one core of this machine, under
-#   the 30-minute goal; n_steps 24 x 2 envs = 8 programs per PPO update.
-# - gamma 1.0: the return is the course's total gain (6 steps), nothing to discount.
+# What was chosen and why (issue 19, third round; numbers in docs/programs.md):
+# - env.kwargs are ProgramSpec fields overriding the registered program. residual:
+#   the action is a correction delta = 0.75 * a to the constant level h = 0.75
+#   (h = clip(0.75 + delta, 0, 1)): the best non-oracle baseline on the 24 held-out
+#   patients (mean return 0.0750; the oracle 0.0777, choosing h = 0.75 or 0 per patient,
+#   hence the scale: a = -1 is h = 0).
+# - train.algo ars (agents/program_search.py): a linear policy on [1, log2 e_0, progress],
+#   zero at the start (= the residual's baseline, bitwise), fitted by random search whose
+#   2 x 2 candidates of an update all run the same 16 training patients and noise seeds
+#   (common random numbers): 64 programs = 384 sessions per update. The ppo section is
+#   round 1's learner (--set train.algo=ppo), kept for the comparison.
+# - budget: train.timesteps are training sessions; 3072 = 8 updates = 512 programs
+#   + 16 validation programs per evaluation.
+# - validation: 16 `val` patients at the start (the untrained policy, the baseline,
+#   competes for the best model) and every 4 updates; select.margin_per_step 0:
+#   the validation patients and noise are the same at every evaluation (paired), so the
+#   higher mean wins.
+# - train.vec_env dummy, action_mode absolute: a program env has no native vector env; its
+#   action is the env's own (the residual's correction), not a change.
 # - evaluate: episodes = held-out patients (test cohort), search_patients = training
 #   patients the baselines are fitted on; the oracle searches 9 schedules per patient.
 env:
@@ -24,30 +33,42 @@ env:
   action_period_s: 0.1     # not used by a program (one action = one session)
   dt_s: 0.001              # not used by a program (the base env's 1 kHz step)
   reward_weights: {}
-  kwargs: {}
+  kwargs: {residual: {help: 0.75, scale: 0.75}}   # the residual (above)
 
 train:
-  algo: ppo
-  timesteps: 6000
+  algo: ars
+  timesteps: 3072
   seed: 0
-  n_envs: 2
+  n_envs: 2                # ppo only
   vec_env: dummy
   vec_threads: 1
   torch_threads: 1
-  normalize_obs: true
-  normalize_reward: true
-  checkpoint_freq: 1200
-  eval_freq: 1200
-  eval_episodes: 4
+  normalize_obs: true      # ppo only (the ars features are fixed transforms)
+  normalize_reward: true   # ppo only
+  checkpoint_freq: 384     # every update (an ars checkpoint is a few hundred bytes)
+  eval_freq: 1536
+  eval_episodes: 16        # validation patients (val cohort)
   train_patients: 1000
   progress_bar: false
   action_mode: absolute
   delta_rate_per_s: 1.0    # not used (absolute actions)
-  eval_at_start: false      # the default: the untrained policy does not compete for the best model
-  residual_scale: 0.5       # not used (absolute actions)
-  residual_law: null        # not used (absolute actions)
-  obs_history: 0            # not used: the program observation already holds the last 4 sessions
+  eval_at_start: true      # the untrained policy (the residual's baseline) competes for the best model
+  residual_scale: 0.5      # not used (absolute actions)
+  residual_law: null       # not used (absolute actions)
+  obs_history: 0           # not used: the program observation already holds the last 4 sessions
 
+select:
+  margin_per_step: 0.0     # paired validation: the higher mean wins (above)
+
+ars:
+  features: [bias, log_e0, progress]
+  n_directions: 2
+  top_directions: 2
+  patients_per_update: 16  # common random numbers: every candidate of an update runs these
+  step_size: 0.2
+  exploration_std: 0.3
+
+# round 1's learner (train.algo: ppo, absolute actions: without the residual), kept for the comparison
 ppo:
   learning_rate: 0.0003
   n_steps: 24              # x 2 envs = 48 sessions = 8 programs per update

@@ -14,7 +14,7 @@
 #   zero at the start (= the residual's baseline, bitwise), fitted by random search whose
 #   2 x 2 candidates of an update all run the same 16 training patients and noise seeds
 #   (common random numbers): 64 programs = 384 sessions per update. The ppo section is
-#   round 2's learner (--set train.algo=ppo), kept for the comparison.
+#   round 1's learner (--set train.algo=ppo), kept for the comparison.
 # - budget: train.timesteps are training sessions; 3072 = 8 updates = 512 programs
 #   + 16 validation programs per evaluation.
 # - validation: 16 `val` patients at the start (the untrained policy, the baseline,
@@ -68,7 +68,7 @@ ars:
   step_size: 0.2
   exploration_std: 0.3
 
-# round 2's learner (train.algo: ppo), kept for the comparison
+# round 1's learner (train.algo: ppo, absolute actions: without the residual), kept for the comparison
 ppo:
   learning_rate: 0.0003
   n_steps: 24              # x 2 envs = 48 sessions = 8 programs per update
