@@ -28,7 +28,7 @@ import numpy as np
 
 from rehab_envs.config import setting
 
-from .program_search import FEATURE_NAMES
+from .program_policy import FEATURE_NAMES
 
 
 # ------------------------------------------------------------------- hyperparameters
@@ -208,7 +208,8 @@ class Algorithm:
     name: str
     """``train.algo`` value and the name of the config section of its hyperparameters."""
     entry_point: str
-    """``"module:Class"`` of the SB3-style algorithm class (imported on first use)."""
+    """``"module:Class"`` of the SB3-style algorithm class (imported on first use; a module
+    starting with ``.`` is a sibling in this package, ``agents`` or ``rehab_agents``)."""
     config: type
     """Its hyperparameter dataclass (fields named as the constructor's arguments)."""
     on_policy: bool
@@ -233,13 +234,13 @@ class Algorithm:
     def load(self, what: str):
         """The ``trainer`` or ``loader`` function."""
         module, _, fn = getattr(self, what).partition(":")
-        return getattr(importlib.import_module(module), fn)
+        return getattr(importlib.import_module(module, __package__), fn)
 
     def load_class(self):
         """The algorithm class (``ValueError`` naming the package if it is missing)."""
         module, _, cls = self.entry_point.partition(":")
         try:
-            return getattr(importlib.import_module(module), cls)
+            return getattr(importlib.import_module(module, __package__), cls)
         except ImportError as e:
             raise ValueError(f"algorithm {self.name!r} needs {module.split('.')[0]!r}, which "
                              f"cannot be imported ({e}); pip install it") from None
@@ -282,10 +283,10 @@ ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("recurrent_ppo", "sb3_contrib:RecurrentPPO", RecurrentPPOConfig, on_policy=True,
               policy_kwargs=_recurrent_ppo_policy_kwargs, arguments=_recurrent_ppo_arguments,
               policy="MlpLstmPolicy"),
-    Algorithm("ars", "agents.program_search:ARS", ARSConfig, on_policy=False,
+    Algorithm("ars", ".program_search:ARS", ARSConfig, on_policy=False,
               policy_kwargs=lambda a: {}, arguments=lambda a, env: {}, policy="linear",
-              trainer="agents.program_search:train_run",
-              loader="agents.program_search:load_policy", programs_only=True),
+              trainer=".program_search:train_run", loader=".program_search:load_policy",
+              programs_only=True),
 )}
 """Every algorithm ``train.algo`` may name, in config-section order."""
 
