@@ -158,6 +158,24 @@ def trained_rules(pid: str, data: dict, n_sets: int, n_patients: int) -> tuple[l
     return out, rules
 
 
+def more_test(pid: str, data: dict, runs: list[Path], n_more: int, which: str | None):
+    """A check beyond the pre-registered verdict: the runs and the best non-oracle
+    baseline (the cache's chosen candidate, not refitted) on ``n_more`` further held-out
+    patients (``test`` cohort seeds N ... N + n_more − 1, disjoint from the cache's N).
+    Returns the summary of :func:`seeds_summary` against that baseline alone."""
+    from rehab_envs.programs.baselines import candidate_baselines, run_course
+    from rehab_envs.programs.evaluation import best_baseline
+    n = len(data["key"]["test_seeds"])
+    seeds = [int(p) for p in cohort_seeds("test", n + n_more)[n:]]
+    courses = courses_from_json(data["courses"])
+    best = best_baseline(courses)
+    pol = next(c for c in candidate_baselines()[best] if c.name == data["chosen"][best])
+    env = make_program(pid)
+    base = [run_course(env, pol, p) for p in seeds]
+    learned = [learned_of_run(r, seeds, which)[0] for r in runs]
+    return best, seeds_summary(learned, {best: base}, PROGRAM_MARGIN)
+
+
 def report(pid: str, data: dict, s: dict, runs: list[str]) -> str:
     ch = data["chosen"]
     rows = [f"### {pid}: {s['n_seeds']} seeds × {s['n_patients']} held-out patients", "",
@@ -198,6 +216,9 @@ def main(argv=None) -> None:
                     help="also the e_0 rule learned on this many disjoint training sets")
     ap.add_argument("--rule-patients", type=int, default=8,
                     help="training patients per set of --rule-sets")
+    ap.add_argument("--more-test", type=int, default=0, metavar="M",
+                    help="also the runs vs the best baseline on M further held-out patients "
+                         "(a check beyond the pre-registered N; more_test)")
     args = ap.parse_args(argv)
     data = baseline_cache(args.id, args.train, args.test, args.cache, args.oracle_noises)
     courses = courses_from_json(data["courses"])
@@ -236,6 +257,17 @@ def main(argv=None) -> None:
         print(f"{run}: mean return {np.mean(returns(cs)):.4f} ({cpu:.0f} CPU s)", flush=True)
     s = seeds_summary(learned, courses, PROGRAM_MARGIN)
     text = report(args.id, data, s, names)
+    if args.more_test:
+        c0 = time.process_time()
+        best, m = more_test(args.id, data, args.runs, args.more_test, args.which)
+        r = m["vs"][best]
+        text += (f"\ncheck on {args.more_test} further held-out patients (test cohort "
+                 f"{len(data['key']['test_seeds'])} … {len(data['key']['test_seeds']) + args.more_test - 1}): "
+                 f"learned {m['learned_mean']:.4f} vs {best} {m['means'][best]:.4f}: Δ "
+                 f"{r['delta']:+.4f} [{r['delta_low']:+.4f}, {r['delta_high']:+.4f}], "
+                 f"P = {r['p_improve']:.2f}, {r['verdict']} (per seed: "
+                 + ", ".join(f"{d:+.4f}" for d in m["vs_per_seed"][best])
+                 + f"; {time.process_time() - c0:.0f} CPU s)\n")
     print(text, flush=True)
     if args.out:
         with open(args.out, "a") as f:
