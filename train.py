@@ -1,7 +1,7 @@
 """Train an assistance policy with stable-baselines3: the README's entry point.
 
     python train.py [--env FiveBarCT-v0 | --config FILE] [--set key=value ...]
-                    [--algo ppo|sac|td3|recurrent_ppo] [--timesteps N] [--seed S] [--n-envs K]
+                    [--algo ppo|sac|td3|recurrent_ppo|ars] [--timesteps N] [--seed S] [--n-envs K]
                     [--out DIR]
     python train.py --resume DIR [--timesteps N]
 

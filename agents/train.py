@@ -1,9 +1,13 @@
 """Train an assistance policy with stable-baselines3.
 
     rehab-train [--env FiveBarCT-v0 | --config FILE] [--set key=value ...]
-                [--algo ppo|sac|td3|recurrent_ppo] [--timesteps N] [--seed S] [--n-envs K]
+                [--algo ppo|sac|td3|recurrent_ppo|ars] [--timesteps N] [--seed S] [--n-envs K]
                 [--out DIR]
     rehab-train --resume DIR [--timesteps N]
+
+``--algo ars`` (program ids only; their shipped configs) is the program learner of
+:mod:`agents.program_search`, which writes its own run files (that module's docstring);
+everything below describes the SB3 algorithms.
 
 (``python train.py ...`` in a checkout, ``python -m rehab_agents.train ...`` installed: the
 same :func:`main`.) ``--env ID`` trains that env with its own config, ``configs/<ID>.yaml``
