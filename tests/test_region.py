@@ -415,3 +415,39 @@ def test_hdr_speed_weight_default_is_the_paper_and_bad_values_raise():
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(ValueError, match="hdr_speed_weight"):
             RegionController(hdr_speed_weight=bad)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4])
+def test_scalar_reference_is_the_vector_form_bit_for_bit(m):
+    """The kernels' per-coordinate ẋ_r, ẍ_r (`_core_scalars` + `_ref_elem`, allocation-free)
+    equal the vector form `_core` exactly, in every region, in the capped band and with the
+    H-DR speed weight (the same operations in the same order)."""
+    from types import SimpleNamespace
+    rng = np.random.default_rng(m)
+    plant = SimpleNamespace(dim=m, coord_unit="m", name="point", theta=lambda: np.zeros(0))
+    n_band = 0
+    for lam0 in (1.0, 0.0, 0.4):
+        ctrl = RegionController(hdr_speed_weight=lam0, band_speed_cap=0.3, band_accel_cap=2.0)
+        cp = ctrl.param_array(plant)
+        a_r = ctrl.radii()[1]
+        for n in range(300):
+            des = rng.normal(size=3 * m) * 0.3
+            d = rng.normal(size=m)
+            r = rng.uniform(0, a_r + 0.02) if n % 2 else rng.uniform(a_r - 1e-3, a_r + 0.011)
+            x = des[:m] + r * d / np.linalg.norm(d)
+            xd = rng.normal(size=m) * 0.3
+            assist = np.array([rng.uniform(0, 0.1)])
+            ref = region._core(x, xd, des, assist, cp)
+            n_band += 0.0 < ref[3] < 1.0
+            v, a = region.region_reference(0.0, x, xd, des, np.zeros(m), assist, cp,
+                                           np.zeros(1), 1e-3)
+            np.testing.assert_array_equal(v, ref[11])
+            np.testing.assert_array_equal(a, ref[12])
+    assert n_band > 100
+
+
+def test_more_than_four_coordinates_is_a_clear_error():
+    from types import SimpleNamespace
+    plant = SimpleNamespace(dim=5, coord_unit="m", name="five", theta=lambda: np.zeros(0))
+    with pytest.raises(ValueError, match="dimensions 1 to 4; plant five has 5"):
+        RegionController().param_array(plant)

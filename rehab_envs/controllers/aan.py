@@ -73,7 +73,7 @@ from numba import njit
 
 from rehab_envs.core.components import Assistance, Controller
 from rehab_envs.core.layout import Entry, Layout, affine_index, affine_size, names_of
-from rehab_envs.core.linalg import mv, solve
+from rehab_envs.core.linalg import solve_into
 
 SWITCH_CODES = {"paper": 0.0, "desired": 1.0, "off": 2.0}
 MODES = ("passive", "active", "assistive", "aan", "continuous")
@@ -103,15 +103,19 @@ _N_DIAG, _N_DIAG_M = affine_size(AAN_DIAG, "m")          # diag has 2 + 5m value
 
 
 @njit(cache=True)
-def aan_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
+def aan_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt, F=None, diag=None):
     """Eqs 10, 19, 21, 24, 32–35. ``assist = [K_g (m), w]``, or ``[K_g, w]`` with one K_g
-    for every coordinate when the shared-gain flag is set; ``mem = [θ* (m), θ̇* (m)]``.
+    for every coordinate when the shared-gain flag is set; ``mem = [θ* (m), θ̇* (m)]``; m ≤ 4.
 
     (x, ẋ, D, C, G) is the controller's model at the current state (the loop evaluates
     ``model(s, model_p)``); Y is unused (no regressor).
     diag = [k_s (m), θ* (m), θ̇* (m), τ_a (m), s_r (m), V_a, V_r].
     """
     m = x.shape[0]
+    if F is None:
+        F = np.empty(m)
+    if diag is None:
+        diag = np.empty(_N_DIAG + _N_DIAG_M * m)
     lam = ctrl_p[_O.lam]
     switch = ctrl_p[_O.switch]
     gc = ctrl_p[_O.gravity_compensation]
@@ -120,83 +124,80 @@ def aan_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
     shared = ctrl_p[_O.shared_gain + _OM.shared_gain * m] > 0.5
     om = ctrl_p[_O.omega_a + _OM.omega_a * m]
     o_th, o_thd = _MO.theta_ref + _MOM.theta_ref * m, _MO.theta_ref_dot + _MOM.theta_ref_dot * m
+    o_ks, o_dth = _DO.k_s + _DOM.k_s * m, _DO.theta_ref + _DOM.theta_ref * m
+    o_dthd, o_ta = _DO.theta_ref_dot + _DOM.theta_ref_dot * m, _DO.tau_a + _DOM.tau_a * m
+    o_sr = _DO.s_r + _DOM.s_r * m
     kw = 1 if shared else m                               # index of w in assist
     w = assist[kw] if assist.shape[0] > kw else 1.0
-    tau_hs = np.empty(m)
-    for i in range(m):
-        tau_hs[i] = f_meas[i] + gc * G[i]
-    Cx = mv(C, xd)
-    rhs = np.empty(m)
-    for i in range(m):
-        kg = assist[0] if shared else assist[i]
-        rhs[i] = kg * tau_hs[i] - Cx[i] - ctrl_p[o_b + i] * xd[i]
-    ks = np.empty(m)
-    tau_a = np.empty(m)
-    acc_ref = np.empty(m)
+    # k_s and τ_a live in their diag blocks; F holds eq 10's right-hand side, then θ̈*, then
+    # the commanded acceleration, then the force (nothing is allocated but the consistent
+    # coupling's matrix)
     va = 0.0
     for i in range(m):
         th_d, thd_d, thdd_d = des[i], des[m + i], des[2 * m + i]
         e1 = th_d - mem[o_th + i]
         e2 = thd_d - mem[o_thd + i]
         va += 0.5 * (om * e1 + e2) * (om * e1 + e2)
-        tau_a[i] = ctrl_p[o_ma + i] * (thdd_d + om * om * e1 + 2.0 * om * e2)   # eq 19
+        diag[o_ta + i] = ctrl_p[o_ma + i] * (thdd_d + om * om * e1 + 2.0 * om * e2)   # eq 19
         if switch < 0.5:                                      # eq 24 as printed
             on = 1.0 if xd[i] * (th_d - x[i]) > 0.0 else 0.0
         elif switch < 1.5:                                    # lag along θ̇_d
             on = 1.0 if thd_d * (th_d - x[i]) > 0.0 else 0.0
         else:
             on = 1.0
-        ks[i] = w * on
+        diag[o_ks + i] = w * on
+    for i in range(m):
+        cx = 0.0
+        for j in range(m):
+            cx += C[i, j] * xd[j]
+        kg = assist[0] if shared else assist[i]
+        F[i] = kg * (f_meas[i] + gc * G[i]) - cx - ctrl_p[o_b + i] * xd[i]
     if ctrl_p[_O.coupling + _OM.coupling * m] < 0.5:
-        free = solve(D, rhs)                               # eq 10
+        solve_into(D, F, F, False)                         # eq 10
         for i in range(m):                                 # eq 21 as printed
-            acc_ref[i] = (1.0 - ks[i]) * free[i] + ks[i] * tau_a[i] / ctrl_p[o_ma + i]
+            ks = diag[o_ks + i]
+            F[i] = (1.0 - ks) * F[i] + ks * diag[o_ta + i] / ctrl_p[o_ma + i]
     else:
         # consistent coupling: row i blends the free-arm equation (D θ̈* = rhs)_i and the
         # assist equation θ̈*_i = τ_ai/m_ai with weight k_si (exact partition for k_s ∈ {0,1})
         A = np.empty((m, m))
-        b = np.empty(m)
         for i in range(m):
+            ks = diag[o_ks + i]
             for j in range(m):
-                A[i, j] = (1.0 - ks[i]) * D[i, j]
-            A[i, i] += ks[i]
-            b[i] = (1.0 - ks[i]) * rhs[i] + ks[i] * tau_a[i] / ctrl_p[o_ma + i]
-        acc_ref = solve(A, b)
-    # robot tracking of the reference (eqs 32-35)
-    a_cmd = np.empty(m)
-    sr = np.empty(m)
+                A[i, j] = (1.0 - ks) * D[i, j]
+            A[i, i] += ks
+            F[i] = (1.0 - ks) * F[i] + ks * diag[o_ta + i] / ctrl_p[o_ma + i]
+        solve_into(A, F, F, True)
+    # robot tracking of the reference (eqs 32-35), and forward Euler of the reference
+    # (θ* with the old θ̇*)
     vr = 0.0
     for i in range(m):
         er1 = mem[o_th + i] - x[i]
         er2 = mem[o_thd + i] - xd[i]
         si = lam * er1 + er2
-        sr[i] = si
+        diag[o_sr + i] = si
         vr += 0.5 * si * si
         phi = ctrl_p[o_phi + i]
         if phi > 0.0:
             sw = min(max(si / phi, -1.0), 1.0)
         else:
             sw = 1.0 if si > 0.0 else (-1.0 if si < 0.0 else 0.0)
-        a_cmd[i] = acc_ref[i] + lam * er2 + ctrl_p[o_rho + i] * sw
-    F = mv(D, a_cmd)
-    for i in range(m):
-        F[i] += Cx[i] + G[i] - tau_hs[i]
-    o_ks, o_dth = _DO.k_s + _DOM.k_s * m, _DO.theta_ref + _DOM.theta_ref * m
-    o_dthd, o_ta = _DO.theta_ref_dot + _DOM.theta_ref_dot * m, _DO.tau_a + _DOM.tau_a * m
-    o_sr = _DO.s_r + _DOM.s_r * m
-    diag = np.empty(_N_DIAG + _N_DIAG_M * m)
-    for i in range(m):
-        diag[o_ks + i] = ks[i]
+        acc_ref = F[i]
         diag[o_dth + i] = mem[o_th + i]
         diag[o_dthd + i] = mem[o_thd + i]
-        diag[o_ta + i] = tau_a[i]
-        diag[o_sr + i] = sr[i]
+        mem[o_th + i] += dt * mem[o_thd + i]
+        mem[o_thd + i] += dt * acc_ref
+        F[i] = acc_ref + lam * er2 + ctrl_p[o_rho + i] * sw
+    a_cmd = (F[0], F[1] if m > 1 else 0.0, F[2] if m > 2 else 0.0, F[3] if m > 3 else 0.0)
+    for i in range(m):
+        acc = 0.0
+        cx = 0.0
+        for j in range(m):
+            acc += D[i, j] * a_cmd[j]
+            cx += C[i, j] * xd[j]
+        F[i] = acc + (cx + G[i] - (f_meas[i] + gc * G[i]))
     diag[_DO.V_a + _DOM.V_a * m] = va
     diag[_DO.V_r + _DOM.V_r * m] = vr
-    # forward Euler of the reference (θ* with the old θ̇*)
-    for i in range(m):
-        mem[o_th + i] += dt * mem[o_thd + i]
-        mem[o_thd + i] += dt * acc_ref[i]
     return F, diag
 
 
@@ -351,6 +352,10 @@ class AANController(Controller):
 
     def param_array(self, plant) -> np.ndarray:
         m = self._m(plant)
+        if m > 4:
+            raise ValueError(f"AANController: the kernel holds the commanded acceleration in "
+                             f"scalars for interaction dimensions 1 to 4; plant {plant.name} "
+                             f"has {m}")
         rad = plant.coord_unit == "rad"
         rho = self.rho if self.rho is not None else (50.0 if rad else 5.0)
         phi = self.phi if self.phi is not None else (0.1 if rad else 0.01)

@@ -99,7 +99,6 @@ from numba import njit
 
 from rehab_envs.core.components import Assistance, Controller
 from rehab_envs.core.layout import Entry, Layout, affine_index, block_index
-from rehab_envs.core.linalg import mtv, mv
 from rehab_envs.metrics import unit_suffix
 
 # ---- ctrl_p and mem (declared once, core/layout.py): a header of scalars, K_s and x_i
@@ -215,12 +214,13 @@ def weight(r2, a_r, h_t):
 
 
 @njit(cache=True)
-def interaction_result(f_h, s_x, region, mu_x, beta, sigma, w_s):
-    """``C_x + f_h`` of eqs 21-22 and the interaction mode (see DIAG_NAMES)."""
+def _interaction_terms(f_h, s_x, region, mu_x, beta, sigma, w_s):
+    """The scalars of eqs 21-22 for :func:`_interaction_elem` (``s_x`` an array or a
+    tuple of m values): (mode, magnitude, cos β, sin β, cos γ, ‖f_h‖, ‖s_x‖, ‖t‖), with
+    magnitude the retained scale (mode 0) or the projected force's size (mode 1)."""
     m = f_h.shape[0]
-    out = np.zeros(m)
     if region == 2:
-        return out, 3.0
+        return 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     fn = 0.0
     sn = 0.0
     fs = 0.0
@@ -231,31 +231,48 @@ def interaction_result(f_h, s_x, region, mu_x, beta, sigma, w_s):
     fn = math.sqrt(fn)
     sn = math.sqrt(sn)
     if fn == 0.0 or sn == 0.0:
-        return out, -1.0
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     mu_s = 1.0 if sn >= w_s else math.sin(0.5 * math.pi * sn / w_s) ** 2
     cg = -fs / (fn * sn)                       # cos γ, γ = ∠(f_h, −s_x)
     cg = min(1.0, max(-1.0, cg))
     gam = math.acos(cg)
     scale = mu_s * mu_x
     if gam <= beta:
-        for i in range(m):
-            out[i] = scale * f_h[i]
-        return out, 0.0
+        return 0.0, scale, 0.0, 0.0, cg, fn, sn, 0.0
     if sigma > 0.0 and gam <= beta + sigma:
         # nearest edge of the retaining cone: in the plane of n = −s_x/‖s_x‖ and f_h
         tn = 0.0
-        t = np.empty(m)
         for i in range(m):
-            t[i] = f_h[i] / fn - cg * (-s_x[i] / sn)
-            tn += t[i] * t[i]
+            ti = f_h[i] / fn - cg * (-s_x[i] / sn)
+            tn += ti * ti
         tn = math.sqrt(tn)
-        cb, sb = math.cos(beta), math.sin(beta)
         mag = scale * fn * math.cos(0.5 * math.pi * (gam - beta) / sigma) ** 2
-        for i in range(m):
-            e = cb * (-s_x[i] / sn) + (sb * t[i] / tn if tn > 0.0 else 0.0)
-            out[i] = mag * e
-        return out, 1.0
-    return out, 2.0
+        return 1.0, mag, math.cos(beta), math.sin(beta), cg, fn, sn, tn
+    return 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def _interaction_elem(i, f_h, s_x, terms):
+    """Component i of ``C_x + f_h`` from :func:`_interaction_terms`."""
+    mode, mag, cb, sb, cg, fn, sn, tn = terms
+    if mode == 0.0:
+        return mag * f_h[i]
+    if mode == 1.0:
+        ti = f_h[i] / fn - cg * (-s_x[i] / sn)
+        return mag * (cb * (-s_x[i] / sn) + (sb * ti / tn if tn > 0.0 else 0.0))
+    return 0.0
+
+
+@njit(cache=True)
+def interaction_result(f_h, s_x, region, mu_x, beta, sigma, w_s, out=None):
+    """``C_x + f_h`` of eqs 21-22 and the interaction mode (see DIAG_NAMES)."""
+    if out is None:
+        out = np.empty(f_h.shape[0])
+    terms = _interaction_terms(f_h, s_x, region, mu_x, beta, sigma, w_s)
+    for i in range(f_h.shape[0]):
+        out[i] = _interaction_elem(i, f_h, s_x, terms)
+    return out, terms[0]
+
 
 
 @njit(cache=True)
@@ -271,8 +288,9 @@ def _cap(vec, cap):
 
 @njit(cache=True)
 def _core(x, xd, des, assist, ctrl_p):
-    """Everything of eqs 4-18 at one instant; shared by :func:`region_reference` and
-    :func:`region_control` (pure, so the two calls agree)."""
+    """Everything of eqs 4-18 at one instant, in vectors: the readable form of
+    :func:`_core_scalars` + :func:`_ref_elem` (the kernels' path), which the tests hold to
+    it bit for bit. Returns (‖Δx‖, a_h, a_r, w, det, k_p, ‖δx‖², P_t, ψ, u, ∇w, ẋ_r, ẍ_r)."""
     m = x.shape[0]
     k1, alpha, lnu = ctrl_p[_O.k1], ctrl_p[_O.alpha], ctrl_p[_O.neg_ln_u_star]
     h_t = ctrl_p[_O.h_t]
@@ -367,59 +385,247 @@ def _core(x, xd, des, assist, ctrl_p):
     return math.sqrt(r2), a_h, a_r, w, det, k, dd2, P, psi, u, v, xr, xrd
 
 
+# ---- eqs 4-18 in scalars (the 1 kHz path) ------------------------------------------------
+# The reference is written per coordinate: `_core_scalars` makes the passes whose sums the
+# later coordinates need (‖Δx‖², ‖δx‖², the dot products of ∇w, the projections on ∇w) and
+# returns scalars only; `_ref_elem` then gives coordinate i of ẋ_r, ẍ_r, ψ, ∇w and u from
+# them. Every expression is `_core`'s, in the same order, so the two agree bit for bit
+# (tests/test_region.py) and nothing is allocated per step.
+
 @njit(cache=True)
-def uu_vv(u, v):
-    a = 0.0
-    b = 0.0
-    for i in range(u.shape[0]):
-        a += u[i] * u[i]
-        b += v[i] * v[i]
-    return a * b
+def _z_elem(i, x, xd, des, ctrl_p, e):
+    """Coordinate i of (z, ż, u, ẋ_des, ψ, ∇w, ∇ẇ) of `_core`, z = ẋ_f − α ψ (+ the H-DR
+    weight's term); ``e`` the scalars of :func:`_core_scalars` so far."""
+    m = x.shape[0]
+    w, wd, g1, g2, k, g3, vvd, vdvd_vad, alpha, hdr, oml, lamd = e
+    xdes = des[i]
+    vdes = des[m + i]
+    ades = des[2 * m + i]
+    Dx = x[i] - xdes
+    Dv = xd[i] - vdes
+    u = xdes - ctrl_p[_O.x_i + _OM.x_i * m + i]
+    dx = x[i] - (xdes - u) - w * u
+    ddx = xd[i] - wd * u - w * vdes
+    psi = k * dx
+    psid = k * ddx + g3 * dx
+    xf = w * vdes - vvd * u
+    xfd = wd * vdes + w * ades - vvd * vdes - vdvd_vad * u
+    z = xf - alpha * psi
+    zd = xfd - alpha * psid
+    if hdr:
+        z = z - oml * vdes
+        zd = zd - oml * ades + lamd * vdes
+    return z, zd, u, vdes, psi, g1 * Dx, g2 * Dx + g1 * Dv
 
 
 @njit(cache=True)
-def region_reference(t, x, xd, des, f_meas, assist, ctrl_p, mem, dt):
+def _core_scalars(x, xd, des, assist, ctrl_p):
+    """`_core` without its vectors: ``(‖Δx‖, a_h, a_r, w, det(I − A), k_p, ‖δx‖², P_t,
+    ‖u‖²‖∇w‖², e)`` with ``e`` what :func:`_ref_elem` needs for coordinate i (m ≤ 4)."""
+    m = x.shape[0]
+    k1, alpha, lnu = ctrl_p[_O.k1], ctrl_p[_O.alpha], ctrl_p[_O.neg_ln_u_star]
+    h_t = ctrl_p[_O.h_t]
+    ell, eps = ctrl_p[_O.kp_length_unit_m], ctrl_p[_O.modifier_damping]
+    a_h = assist[0]
+    a = assist[1] if assist.shape[0] > 1 else ctrl_p[_O.a]
+    a_r = ell * math.sqrt((a_h / ell) ** 2 + lnu / a)
+    o_xi = _O.x_i + _OM.x_i * m
+    r2 = 0.0
+    r2d = 0.0
+    for i in range(m):
+        Dx = x[i] - des[i]
+        r2 += Dx * Dx
+        r2d += 2.0 * Dx * (xd[i] - des[m + i])
+    w, w1, w2 = weight(r2, a_r, h_t)
+    wd = w1 * r2d
+    g1 = 2.0 * w1
+    g2 = 2.0 * (w2 * r2d)
+    dd2 = 0.0
+    dxddx = 0.0
+    for i in range(m):
+        u = des[i] - ctrl_p[o_xi + i]
+        dx = x[i] - (des[i] - u) - w * u
+        ddx = xd[i] - wd * u - w * des[m + i]
+        dd2 += dx * dx
+        dxddx += dx * ddx
+    k, dk, P = kp_value(dd2, a_h, a, k1, ell, a_r, True)
+    g3 = 2.0 * dk * dxddx
+    vu = 0.0
+    vvd = 0.0
+    vdvd = 0.0
+    vad = 0.0
+    vdu = 0.0
+    uu = 0.0
+    vv = 0.0
+    vvdot = 0.0
+    uvd = 0.0
+    for i in range(m):
+        Dx = x[i] - des[i]
+        Dv = xd[i] - des[m + i]
+        vi = g1 * Dx
+        vdi = g2 * Dx + g1 * Dv
+        ui = des[i] - ctrl_p[o_xi + i]
+        vu += vi * ui
+        vvd += vi * des[m + i]
+        vdvd += vdi * des[m + i]
+        vad += vi * des[2 * m + i]
+        vdu += vdi * ui
+        uu += ui * ui
+        vv += vi * vi
+        vvdot += vi * vdi
+        uvd += ui * des[m + i]
+    # saturated (I − A)⁻¹ = I + c u vᵀ (Sherman–Morrison, damped scalar)
+    det = 1.0 - vu
+    detd = -(vdu + vvd)
+    e2 = eps * eps * uu * vv
+    e2d = eps * eps * (2.0 * uvd * vv + uu * 2.0 * vvdot)
+    den = det * det + e2
+    c = det / den
+    cd = ((e2 - det * det) * detd - det * e2d) / (den * den)
+    lam0 = ctrl_p[_O.hdr_speed_weight]
+    hdr = lam0 < 1.0 and r2 < a_h * a_h
+    oml = 0.0
+    lamd = 0.0
+    if hdr:
+        # H-DR speed-regulation weight λ (*ours*, module doc): ẋ_r = λ ẋ_des with
+        # λ = 1 − (1 − λ_0)(1 − ‖Δx‖²/a_h²)², so λ = 1 and λ' = 0 at a_h (k_p = 0 here: w = 1)
+        g = 1.0 - r2 / (a_h * a_h)
+        lam = 1.0 - (1.0 - lam0) * g * g
+        lamd = 2.0 * (1.0 - lam0) * g * r2d / (a_h * a_h)
+        oml = 1.0 - lam
+    ez = (w, wd, g1, g2, k, g3, vvd, vdvd + vad, alpha, hdr, oml, lamd)
+    vz = 0.0
+    vzd = 0.0
+    vdz = 0.0
+    for i in range(m):
+        z, zd, u, vdes, psi, vi, vdi = _z_elem(i, x, xd, des, ctrl_p, ez)
+        vz += vi * z
+        vzd += vi * zd
+        vdz += vdi * z
+    cvz = c * vz
+    cdvz = cd * vz
+    cvv = c * (vdz + vzd)
+    s_r = 1.0
+    s_a = 1.0
+    if 0.0 < w < 1.0:
+        # transitional band only: cap the reference speed and acceleration (module doc)
+        nr = 0.0
+        na = 0.0
+        for i in range(m):
+            z, zd, u, vdes, psi, vi, vdi = _z_elem(i, x, xd, des, ctrl_p, ez)
+            xr = z + cvz * u
+            xrd = zd + cdvz * u + cvz * vdes + cvv * u
+            nr += xr * xr
+            na += xrd * xrd
+        nr = math.sqrt(nr)
+        na = math.sqrt(na)
+        if nr > ctrl_p[_O.band_speed_cap]:
+            s_r = ctrl_p[_O.band_speed_cap] / nr
+        if na > ctrl_p[_O.band_accel_cap]:
+            s_a = ctrl_p[_O.band_accel_cap] / na
+    e = (ez, cvz, cdvz, cvv, s_r, s_a)
+    return math.sqrt(r2), a_h, a_r, w, det, k, dd2, P, uu * vv, e
+
+
+@njit(cache=True)
+def _ref_elem(i, x, xd, des, ctrl_p, e):
+    """Coordinate i of (ẋ_r, ẍ_r, ψ, ∇w, u), ``e`` from :func:`_core_scalars`."""
+    ez, cvz, cdvz, cvv, s_r, s_a = e
+    z, zd, u, vdes, psi, vi, vdi = _z_elem(i, x, xd, des, ctrl_p, ez)
+    xr = z + cvz * u
+    xrd = zd + cdvz * u + cvz * vdes + cvv * u
+    return xr * s_r, xrd * s_a, psi, vi, u
+
+
+@njit(cache=True)
+def _sx4(x, xd, des, ctrl_p, e):
+    """(s_x, ẍ_r, ẋ_r) as 4-tuples (coordinates ≥ m are 0): the scalars' storage of
+    :func:`region_control`, which reads each several times."""
+    m = x.shape[0]
+    r0, a0, _, _, _ = _ref_elem(0, x, xd, des, ctrl_p, e)
+    r1, a1, r2, a2, r3, a3 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if m > 1:
+        r1, a1, _, _, _ = _ref_elem(1, x, xd, des, ctrl_p, e)
+    if m > 2:
+        r2, a2, _, _, _ = _ref_elem(2, x, xd, des, ctrl_p, e)
+    if m > 3:
+        r3, a3, _, _, _ = _ref_elem(3, x, xd, des, ctrl_p, e)
+    sx = (xd[0] - r0, xd[1] - r1 if m > 1 else 0.0, xd[2] - r2 if m > 2 else 0.0,
+          xd[3] - r3 if m > 3 else 0.0)
+    return sx, (a0, a1, a2, a3), (r0, r1, r2, r3)
+
+
+@njit(cache=True)
+def region_reference(t, x, xd, des, f_meas, assist, ctrl_p, mem, dt, v=None, a=None):
     """Kernel ABI reference(): (ẋ_r, ẍ_r), where the loop evaluates the regressor."""
-    r, a_h, a_r, w, det, k, dd2, P, psi, u, v, xr, xrd = _core(x, xd, des, assist, ctrl_p)
-    return xr, xrd
+    m = x.shape[0]
+    if v is None:
+        v = np.empty(m)
+    if a is None:
+        a = np.empty(m)
+    e = _core_scalars(x, xd, des, assist, ctrl_p)[9]
+    for i in range(m):
+        xr, xrd, _, _, _ = _ref_elem(i, x, xd, des, ctrl_p, e)
+        v[i] = xr
+        a[i] = xrd
+    return v, a
 
 
 @njit(cache=True)
-def region_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
-    """Kernel ABI control(); ``assist = [a_h]`` or ``[a_h, a]``.
+def region_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt, F=None,
+                   diag=None):
+    """Kernel ABI control(); ``assist = [a_h]`` or ``[a_h, a]``; m ≤ 4.
 
     ``mem = [θ̂ (n_θ), previous region]``; θ̂ is updated by eq 9 (explicit Euler over dt).
     With ``Y`` of shape (m, 0) (a plant without regressor) the adaptive term is the exact
     model ``D̂ ẍ_r + Ĉ ẋ_r + Ĝ`` of ``model_p``.
     """
     m = x.shape[0]
+    if F is None:
+        F = np.empty(m)
+    if diag is None:
+        diag = np.empty(_N_DIAG)
     alpha, beta = ctrl_p[_O.alpha], ctrl_p[_O.beta]
     sigma, w_s = ctrl_p[_O.sigma], ctrl_p[_O.w_s]
     inter_on = ctrl_p[_O.interaction] > 0.5
     o_ks, o_l = _O.K_s + _OM.K_s * m, _O.L + _OM.L * m
     n_th = int(ctrl_p[_O.n_theta])            # θ̂'s length in mem (the regressor's columns)
     o_th, o_prev = _MO.theta_hat, _MO.prev_region + _MOM.prev_region * n_th
-    r, a_h, a_r, w, det, k, dd2, P, psi, u, v, xr, xrd = _core(x, xd, des, assist, ctrl_p)
-    sx = xd - xr
+    r, a_h, a_r, w, det, k, dd2, P, uuvv, e = _core_scalars(x, xd, des, assist, ctrl_p)
+    sx, xrd, xr = _sx4(x, xd, des, ctrl_p, e)
     # motion-related force (eq 3 in task space)
     up = 0.0
     for i in range(m):
-        up += u[i] * psi[i]
+        _, _, psi, vi, u = _ref_elem(i, x, xd, des, ctrl_p, e)
+        up += u * psi
     # −(I − A)ᵀ ψ; in the band ‖A‖ = ‖u‖‖∇w‖ is capped at 1/(2ε) like the inverse (module doc)
-    na = math.sqrt(uu_vv(u, v))
+    na = math.sqrt(uuvv)
     eps = ctrl_p[_O.modifier_damping]
     sat = 1.0 if na * 2.0 * eps <= 1.0 else 1.0 / (2.0 * eps * na)
-    F = -psi + (sat * up) * v
     for i in range(m):
-        F[i] -= ctrl_p[o_ks + i] * sx[i]
+        _, _, psi, vi, u = _ref_elem(i, x, xd, des, ctrl_p, e)
+        F[i] = -psi + (sat * up) * vi - ctrl_p[o_ks + i] * sx[i]
     nth = Y.shape[1]
     if nth > 0:
-        F += mv(Y, mem[o_th:o_th + nth])
-        ys = mtv(Y, sx)
+        for i in range(m):
+            acc = 0.0
+            for j in range(nth):
+                acc += Y[i, j] * mem[o_th + j]
+            F[i] += acc
         for j in range(nth):
-            mem[o_th + j] -= dt * ctrl_p[o_l + j] * ys[j]
+            ys = 0.0
+            for i in range(m):
+                ys += Y[i, j] * sx[i]
+            mem[o_th + j] -= dt * ctrl_p[o_l + j] * ys
     else:
-        F += mv(D, xrd) + mv(C, xr) + G
+        for i in range(m):
+            dxr = 0.0
+            cxr = 0.0
+            for j in range(m):
+                dxr += D[i, j] * xrd[j]
+            for j in range(m):
+                cxr += C[i, j] * xr[j]
+            F[i] += (dxr + cxr) + G[i]
 
     # region and interaction-related force (eqs 19-25)
     if r <= a_h:
@@ -433,22 +639,25 @@ def region_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
         mu_x = 0.0
     mode = -1.0
     if inter_on:
-        res, mode = interaction_result(f_meas, sx, region, mu_x, beta, sigma, w_s)
-        F += res - f_meas
+        terms = _interaction_terms(f_meas, sx, region, mu_x, beta, sigma, w_s)
+        mode = terms[0]
+        for i in range(m):
+            F[i] += _interaction_elem(i, f_meas, sx, terms) - f_meas[i]
     prev = mem[o_prev]
     event = 1.0 if (region == 2 and (prev == 0.0 or prev == 1.0)) else 0.0
     mem[o_prev] = region
 
-    Ds = mv(D, sx)
     Vk = 0.0
     Wd = 0.0
     sn = 0.0
     for i in range(m):
-        Vk += 0.5 * sx[i] * Ds[i]
+        Ds = 0.0
+        for j in range(m):
+            Ds += D[i, j] * sx[j]
+        Vk += 0.5 * sx[i] * Ds
         Wd += ctrl_p[o_ks + i] * sx[i] * sx[i]
         sn += sx[i] * sx[i]
     Wd += alpha * k * k * dd2
-    diag = np.empty(_N_DIAG)
     diag[_D.region] = region
     diag[_D.e_r] = max(r - a_h, 0.0)
     diag[_D.dx_norm] = r
@@ -465,6 +674,7 @@ def region_control(t, x, xd, D, C, G, Y, des, f_meas, assist, ctrl_p, mem, dt):
     diag[_D.a_r] = a_r
     diag[_D.safety] = event
     return F, diag
+
 
 
 # ---- the paper's two parameter sets -----------------------------------------------------
@@ -625,6 +835,9 @@ class RegionController(Controller):
 
     def param_array(self, plant) -> np.ndarray:
         m = plant.dim
+        if not 1 <= m <= 4:
+            raise ValueError(f"RegionController: the kernels hold the reference in scalars for "
+                             f"interaction dimensions 1 to 4; plant {plant.name} has {m}")
         c = self.cfg
         nth = self._n_theta(plant)
         Ks = np.broadcast_to(np.asarray(c["K_s"], float), (m,))

@@ -111,6 +111,37 @@ def solve(A, b):
 
 
 @njit(cache=True)
+def solve_into(A, b, x, overwrite_a):
+    """:func:`solve` into ``x`` (``b`` may be ``x``), the same operations in the same order;
+    with ``overwrite_a`` the elimination works in ``A`` itself (a scratch matrix the caller
+    built) instead of a copy, so nothing is allocated."""
+    n = A.shape[0]
+    M = A if overwrite_a else A.copy()
+    for i in range(n):
+        x[i] = b[i]
+    for c in range(n):
+        piv = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[piv, c]):
+                piv = r
+        if piv != c:
+            for j in range(n):
+                M[c, j], M[piv, j] = M[piv, j], M[c, j]
+            x[c], x[piv] = x[piv], x[c]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            for j in range(c, n):
+                M[r, j] -= f * M[c, j]
+            x[r] -= f * x[c]
+    for c in range(n - 1, -1, -1):
+        acc = x[c]
+        for j in range(c + 1, n):
+            acc -= M[c, j] * x[j]
+        x[c] = acc / M[c, c]
+    return x
+
+
+@njit(cache=True)
 def solve_t(A, b, x):
     """Solve Aᵀ x = b into ``x`` (``b`` may be ``x``): :func:`solve` of ``A.T`` with the same
     operations in the same order, without its copies for n <= 2 and for A = I (the patient's
