@@ -124,14 +124,14 @@ TARGETS = (
            ("tests/test_mutants_plants.py", "tests/test_five_bar.py"), max_mutants=6),
     # Chen et al. eqs 6-10: M(q), its derivatives, gravity, arm dynamics
     Target("rehab_envs/plants/ntuh_arm/dynamics.py",
-           ("mass_matrix_and_derivs", "gravity_torque", "arm_dynamics"),
+           ("mass_matrix_and_derivs", "_gravity_torque", "arm_dynamics", "mass_matrix_and_bias"),
            ("tests/test_mutants_plants.py", "tests/test_ntuh_arm.py"), max_mutants=8),
     # eq 1: robot-to-human torque mapping
     Target("rehab_envs/plants/ntuh_arm/kinematics.py", ("robot_to_human_torque",),
            ("tests/test_mutants_plants.py", "tests/test_ntuh_arm.py"), max_mutants=4),
     # eqs 2-5: the F/T sensor path (wrenches, transforms, torque reconstruction)
     Target("rehab_envs/plants/ntuh_arm/sensors.py",
-           ("sensor_wrenches", "_ft_transform", "torque_from_sensors", "_min_norm_wrench"),
+           ("_sensor_wrenches", "_ft_transform", "_torque_from_sensors", "_min_norm_wrench"),
            ("tests/test_mutants_plants.py", "tests/test_ntuh_arm.py"), max_mutants=6),
     # Mancisidor et al. eqs 1-18: SEA kinematics, tensions, passive angles, spring forces
     Target("rehab_envs/plants/uhp/sea.py",

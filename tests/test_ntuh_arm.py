@@ -347,3 +347,48 @@ def test_a_loops_name_follows_the_ntuh_arm_sections_its_kernels_use(tmp_path, mo
     base = kernel.loop_module(where)
     monkeypatch.setattr(kernel, "GRAPH", graph(tmp_path / "edited", True))
     assert (kernel.loop_module(where) == base) is same
+
+
+def test_fast_deriv_is_the_christoffel_form_to_rounding():
+    """deriv (Newton–Euler velocity products, no ∂M/∂q_k) = deriv_reference (the
+    Christoffel contraction of the 64 partials) within 1e-11 relative, inside and beyond the
+    range of motion, at speeds up to 3 rad/s (measured max 8e-14)."""
+    rng = np.random.default_rng(7)
+    lo, hi = P[na.P_LO:na.P_LO + 4], P[na.P_HI:na.P_HI + 4]
+    from rehab_envs.plants.ntuh_arm import kernels
+    for _ in range(300):
+        s = np.concatenate([rng.uniform(lo - 0.2, hi + 0.2), rng.uniform(-3, 3, 4)])
+        u, fh = rng.normal(size=7) * 5, rng.normal(size=4) * 3
+        fast, ref = kernels.deriv(s, u, fh, P), kernels.deriv_reference(s, u, fh, P)
+        np.testing.assert_array_equal(fast[:4], s[4:])
+        np.testing.assert_allclose(fast[4:], ref[4:], rtol=1e-11, atol=1e-11 * np.abs(ref).max())
+
+
+def test_bias_is_c_qdot_plus_g():
+    """mass_matrix_and_bias: M equals mass_matrix_and_derivs' M and h = C q̇ + G of
+    arm_dynamics (the Christoffel C) to rounding."""
+    for q, qd in states(20, seed=9):
+        M = np.empty((4, 4))
+        h = np.array(na.mass_matrix_and_bias(q, qd, P, M))
+        M_ref, C, G = na.arm_dynamics(q, qd, P)
+        np.testing.assert_allclose(M, M_ref, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(h, C @ qd + G, rtol=1e-12, atol=1e-13)
+
+
+def test_measure_computes_the_frames_once_with_the_same_result():
+    """The loop's measure = the readable path (interaction_torque → sensor_wrenches + bias
+    + noise → torque_from_sensors) bit for bit, with noisy, biased sensors."""
+    from rehab_envs.plants.ntuh_arm import kernels
+    p = P.copy()
+    p[na.P_NF], p[na.P_NT] = 0.5, 0.05
+    p[na.P_BIAS:na.P_BIAS + 12] = np.linspace(-0.2, 0.3, 12)
+    rng = np.random.default_rng(3)
+    for q, qd in states(10, seed=5):
+        s, fh, noise = np.concatenate([q, qd]), rng.normal(size=4), rng.normal(size=12)
+        w = na.sensor_wrenches(q, na.interaction_torque(s, fh, p), p)
+        for k in range(12):
+            w[k] += p[na.P_BIAS + k] + (p[na.P_NF] if k % 6 < 3 else p[na.P_NT]) * noise[k]
+        np.testing.assert_array_equal(kernels.measure(s, fh, p, noise),
+                                      na.torque_from_sensors(q, w, p))
+        np.testing.assert_array_equal(kernels.measure(s, fh, P, noise),
+                                      na.interaction_torque(s, fh, P))

@@ -96,7 +96,8 @@ from rehab_envs.plants.ntuh_arm.kinematics import (MAPPING_A, com_points, frames
                                                    robot_to_human, robot_to_human_torque,
                                                    wrist_jacobian, _coms, _cr, _point_jacobian)
 from rehab_envs.plants.ntuh_arm.dynamics import (arm_dynamics, friction, gravity_torque,
-                                                 limit_torque, mass_matrix_and_derivs)
+                                                 limit_torque, mass_matrix_and_bias,
+                                                 mass_matrix_and_derivs)
 from rehab_envs.plants.ntuh_arm.sensors import (cuff_elbow_error, interaction_torque,
                                                 sensor_frames, sensor_wrenches,
                                                 torque_from_sensors, _ft_transform,

@@ -6,14 +6,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rehab_envs.core.linalg import solve
-from rehab_envs.plants.ntuh_arm.dynamics import (arm_dynamics, friction, limit_torque,
+from rehab_envs.core.linalg import solve, solve_into
+from rehab_envs.plants.ntuh_arm.dynamics import (_gravity_torque, arm_dynamics, friction,
+                                                 limit_torque, mass_matrix_and_bias,
                                                  mass_matrix_and_derivs)
+from rehab_envs.plants.ntuh_arm.kinematics import frames
 from rehab_envs.plants.ntuh_arm.kinematics import robot_to_human_torque
-from rehab_envs.plants.ntuh_arm.params import (P_BIAS, P_FRIC_IN_G, P_G, P_HC, P_NF, P_NT, P_RC,
-                                               P_RJ, P_TL, P_VC)
-from rehab_envs.plants.ntuh_arm.sensors import (interaction_torque, sensor_wrenches,
-                                                torque_from_sensors)
+from rehab_envs.plants.ntuh_arm.params import (P_BIAS, P_BL, P_FRIC_IN_G, P_G, P_HC, P_HI, P_HV,
+                                               P_KL, P_LO, P_NF, P_NT, P_RC, P_RJ, P_RV,
+                                               P_TL, P_VC)
+from rehab_envs.plants.ntuh_arm.sensors import _sensor_wrenches, _torque_from_sensors
 
 
 # ---- kernels (ABI of rehab_envs.core.kernel) ---------------------------------------------
@@ -84,7 +86,39 @@ def actuate(s, F_cmd, p, u=None, tau=None):
 
 @njit(cache=True)
 def deriv(s, u, f_h, p, out=None):
-    """ṡ: ``(M_h + J_r) θ̈ = τ_robot + f_h − C θ̇ − G_h − F − τ_lim``."""
+    """ṡ: ``(M_h + J_r) θ̈ = τ_robot + f_h − C θ̇ − G_h − F − τ_lim``.
+
+    C θ̇ + G_h by Newton–Euler's velocity products (:func:`mass_matrix_and_bias`), not the
+    partials ∂M/∂q_k; equal to :func:`deriv_reference` to rounding (tested)."""
+    if out is None:
+        out = np.empty(8)
+    M = np.empty((4, 4))
+    h = mass_matrix_and_bias(s[:4], s[4:8], p, M)
+    vc = p[P_VC]
+    tr = ((u[1] + u[2] + u[3]) / 3.0, -u[4], u[5], -u[6])      # robot_to_human_torque
+    for i in range(4):
+        qi, qdi = s[i], s[4 + i]
+        M[i, i] += p[P_RJ + i]
+        fr = ((p[P_HV + i] + p[P_RV + i]) * qdi
+              + (p[P_HC + i] + p[P_RC + i]) * np.tanh(qdi / vc))
+        lo, hi = p[P_LO + i], p[P_HI + i]
+        lim = 0.0
+        if qi > hi:
+            lim = p[P_KL] * (qi - hi) + p[P_BL] * qdi
+        elif qi < lo:
+            lim = p[P_KL] * (qi - lo) + p[P_BL] * qdi
+        out[4 + i] = tr[i] + f_h[i] - h[i] - fr - lim
+    qdd = out[4:8]
+    solve_into(M, qdd, qdd, True)
+    for i in range(4):
+        out[i] = s[4 + i]
+    return out
+
+
+@njit(cache=True)
+def deriv_reference(s, u, f_h, p, out=None):
+    """:func:`deriv` as the Christoffel contraction of the 64 partials ∂M/∂q_k (the
+    readable form, kept as the test oracle of the fast one)."""
     q = s[:4]
     qd = s[4:8]
     M, dM, Jv, mass = mass_matrix_and_derivs(q, p, True)
@@ -123,22 +157,35 @@ def human_jacobian(s, p, J=None):
 
 
 @njit(cache=True)
-def measure(s, f_h, p, noise):
-    """The measured human torque (eqs 2–5) with bias and ``noise`` (12 standard normals)."""
-    q = s[:4]
-    tau_int = interaction_torque(s, f_h, p)
+def measure(s, f_h, p, noise, f_meas=None):
+    """The measured human torque (eqs 2–5) with bias and ``noise`` (12 standard normals).
+
+    The frames are computed once for the gravity torque, the wrench synthesis and the
+    reconstruction (the same operations as :func:`interaction_torque`,
+    :func:`sensor_wrenches` and :func:`torque_from_sensors`, each of which computes them)."""
+    if f_meas is None:
+        f_meas = np.empty(4)
+    O, R, RB = frames(s[:4], p)
+    for i in range(4):
+        f_meas[i] = 0.0
+    _gravity_torque(O, R, RB, p, f_meas)
+    for i in range(4):
+        f_meas[i] = f_h[i] - f_meas[i]           # τ_int = τ_m − G_h (interaction_torque)
     exact = p[P_NF] == 0.0 and p[P_NT] == 0.0
     for k in range(12):
         exact = exact and p[P_BIAS + k] == 0.0
     if exact:
         # ideal sensors: eqs 2-5 return τ_int exactly (round trip tested to 1e-10), so the
         # 1 kHz loop skips the wrench synthesis (about 8 µs per step)
-        return tau_int
-    w = sensor_wrenches(q, tau_int, p)
+        return f_meas
+    w = _sensor_wrenches(O, R, RB, f_meas, p)
     for k in range(12):
         std = p[P_NF] if (k % 6) < 3 else p[P_NT]
         w[k] += p[P_BIAS + k] + std * noise[k]
-    return torque_from_sensors(q, w, p)
+    tau = _torque_from_sensors(O, R, RB, w, p)
+    for i in range(4):
+        f_meas[i] = tau[i]
+    return f_meas
 
 
 # ---- the MuJoCo methods as kernels of the compiled loop (core/mj_loop.py) ----------------

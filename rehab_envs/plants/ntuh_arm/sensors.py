@@ -54,6 +54,12 @@ def sensor_wrenches(q, tau_int, p):
     """Physical sensor readings [f_su, n_su, f_sg, n_sg] (in sensor frames) for an
     interaction torque ``tau_int`` the arm exerts on the robot (see module docstring)."""
     O, R, RB = frames(q, p)
+    return _sensor_wrenches(O, R, RB, tau_int, p)
+
+
+@njit(cache=True)
+def _sensor_wrenches(O, R, RB, tau_int, p):
+    """:func:`sensor_wrenches` at the frames ``frames(q, p)`` (the loop computes them once)."""
     o_su, R_su, o_sg, R_sg = _sensor_frames(O, R, RB, p)
     share = p[P_SHARE]
     tg = np.empty(4)
@@ -93,6 +99,12 @@ def _ft_transform(R, P, f, n):
 def torque_from_sensors(q, w, p):
     """Eqs 2–5: joint torques from the two sensor wrenches ``w`` (12, sensor frames)."""
     O, R, RB = frames(q, p)
+    return _torque_from_sensors(O, R, RB, w, p)
+
+
+@njit(cache=True)
+def _torque_from_sensors(O, R, RB, w, p):
+    """:func:`torque_from_sensors` at the frames ``frames(q, p)``."""
     o_su, R_su, o_sg, R_sg = _sensor_frames(O, R, RB, p)
     R2, o2 = R[2], O[2]
     R4, o4 = R[4], O[4]
