@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -32,10 +34,11 @@ import numpy as np
 import rehab_envs  # noqa: F401  (registers the ids)
 from rehab_envs import registry
 
-try:                                 # run as a script (benchmarks/ on sys.path) or a module
-    import bare_rk4
-except ImportError:                  # pragma: no cover
-    from benchmarks import bare_rk4
+# always as ``benchmarks.bare_rk4``: numba's disk cache of its kernels records the module
+# name, and a cache written under the script's top-level name ``bare_rk4`` fails to load in
+# the tests (ModuleNotFoundError), which import it as ``benchmarks.bare_rk4``
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from benchmarks import bare_rk4  # noqa: E402
 
 
 def timed(fn, seconds: float) -> tuple[float, int]:
