@@ -378,16 +378,25 @@ def _mcg_cs(c2, s2, c3, s3, c23, s23, th, p):
 @njit(cache=True)
 def _dyn(q, qd, vr, ar, th, p):
     """M(q) ar + C(q, q̇) vr + g(q) for parameters ``th`` (linear in th)."""
-    M11, M22, M23, M33, f2, f3, bs3, g2, g3 = _mcg(q, qd, th, p)
     out = np.empty(3)
+    out[0], out[1], out[2] = _dyn_cs(np.cos(q[1]), np.sin(q[1]), np.cos(q[2]), np.sin(q[2]),
+                                     np.cos(q[1] + q[2]), np.sin(q[1] + q[2]), qd, vr, ar, th, p)
+    return out
+
+
+@njit(cache=True)
+def _dyn_cs(c2, s2, c3, s3, c23, s23, qd, vr, ar, th, p):
+    """:func:`_dyn` as three scalars from the cosines and sines of q2, q3 and q2 + q3 (the
+    regressor evaluates it for 8 unit θ at one posture)."""
+    M11, M22, M23, M33, f2, f3, bs3, g2, g3 = _mcg_cs(c2, s2, c3, s3, c23, s23, th, p)
     # C = [[½(f2 q̇2 + f3 q̇3), ½ f2 q̇1, ½ f3 q̇1], [−½ f2 q̇1, −b s3 q̇3, −b s3 (q̇2 + q̇3)],
     #      [−½ f3 q̇1, b s3 q̇2, 0]]
-    out[0] = (M11 * ar[0] + 0.5 * (f2 * qd[1] + f3 * qd[2]) * vr[0]
-              + 0.5 * qd[0] * (f2 * vr[1] + f3 * vr[2]))
-    out[1] = (M22 * ar[1] + M23 * ar[2] - 0.5 * f2 * qd[0] * vr[0]
-              - bs3 * qd[2] * vr[1] - bs3 * (qd[1] + qd[2]) * vr[2] + g2)
-    out[2] = M23 * ar[1] + M33 * ar[2] - 0.5 * f3 * qd[0] * vr[0] + bs3 * qd[1] * vr[1] + g3
-    return out
+    o0 = (M11 * ar[0] + 0.5 * (f2 * qd[1] + f3 * qd[2]) * vr[0]
+          + 0.5 * qd[0] * (f2 * vr[1] + f3 * vr[2]))
+    o1 = (M22 * ar[1] + M23 * ar[2] - 0.5 * f2 * qd[0] * vr[0]
+          - bs3 * qd[2] * vr[1] - bs3 * (qd[1] + qd[2]) * vr[2] + g2)
+    o2 = M23 * ar[1] + M33 * ar[2] - 0.5 * f3 * qd[0] * vr[0] + bs3 * qd[1] * vr[1] + g3
+    return o0, o1, o2
 
 
 @njit(cache=True)
@@ -422,9 +431,11 @@ def joint_regressor(q, qd, qr_d, qr_dd, p):
     the dynamics evaluated with θ = e_j, since they are linear in θ."""
     Y = np.zeros((3, N_THETA))
     e = np.zeros(N_THETA)
+    c2, s2, c3, s3 = np.cos(q[1]), np.sin(q[1]), np.cos(q[2]), np.sin(q[2])
+    c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])       # once for the 8 columns
     for j in (3, 5, 6, 7, 8, 9, 10, 11):   # columns 0, 1, 2, 4 (m1, h1, k1, m2) are zero
         e[j] = 1.0
-        Y[:, j] = _dyn(q, qd, qr_d, qr_dd, e, p)
+        Y[0, j], Y[1, j], Y[2, j] = _dyn_cs(c2, s2, c3, s3, c23, s23, qd, qr_d, qr_dd, e, p)
         e[j] = 0.0
     return Y
 
