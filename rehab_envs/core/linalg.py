@@ -84,30 +84,9 @@ def inv2(M, out=None):
 
 @njit(cache=True)
 def solve(A, b):
-    """Solve A x = b by Gaussian elimination with partial pivoting (small n)."""
-    n = A.shape[0]
-    M = A.copy()
-    x = b.copy()
-    for c in range(n):
-        piv = c
-        for r in range(c + 1, n):
-            if abs(M[r, c]) > abs(M[piv, c]):
-                piv = r
-        if piv != c:
-            for j in range(n):
-                M[c, j], M[piv, j] = M[piv, j], M[c, j]
-            x[c], x[piv] = x[piv], x[c]
-        for r in range(c + 1, n):
-            f = M[r, c] / M[c, c]
-            for j in range(c, n):
-                M[r, j] -= f * M[c, j]
-            x[r] -= f * x[c]
-    for c in range(n - 1, -1, -1):
-        acc = x[c]
-        for j in range(c + 1, n):
-            acc -= M[c, j] * x[j]
-        x[c] = acc / M[c, c]
-    return x
+    """Solve A x = b by Gaussian elimination with partial pivoting (small n); A and b are
+    left unchanged (:func:`solve_into` on copies: one elimination, written once)."""
+    return solve_into(A, b, np.empty(b.shape[0]), False)
 
 
 @njit(cache=True)
